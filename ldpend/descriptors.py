@@ -1,0 +1,133 @@
+r"""Lagrangian descriptors (paper, section 3).
+
+The forward LD of an initial condition :math:`\mathbf x_0` is
+
+.. math::
+
+    \mathcal L_f(\mathbf x_0, \tau) = \int_0^{\tau} \sum_{i=1}^{4} |f_i(\mathbf x(t; \mathbf x_0))|^p \, dt,
+    \qquad 0 < p \le 1,
+
+with :math:`\mathbf f` Hamilton's vector field (:mod:`ldpend.model`), :math:`p = 1/2`
+and :math:`\tau = 700` in the paper.
+
+``mode="paper"`` computes it as the paper does: the integral is a fifth equation
+:math:`\mathcal L' = \sum_i |f_i|^p` integrated with the flow by DOP853 under the same
+adaptive error control (the LD is part of the error norm), the angles are integrated
+raw (unwrapped), and every trajectory is integrated on its own.  Its accuracy is
+limited by the square-root cusps of the integrand where a component of
+:math:`\mathbf f` vanishes; the fast-LD mode (issue 3) will remove that limit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from . import _validate
+from .integrate import RHS_SIGNATURE, STATUS_MESSAGES, IntegrationError, solve_ensemble
+from .model import DoublePendulum, _energy_batch, rhs_kernel
+
+__all__ = ["lagrangian_descriptor", "ld_rhs", "LD_MODES", "integrate_ld"]
+
+LD_MODES = ("paper",)
+
+
+def _ld_rhs(t, y, params, out):
+    rhs_kernel(y, params[0], params[1], out)
+    p = params[2]
+    if p == 0.5:
+        out[4] = math.sqrt(abs(out[0])) + math.sqrt(abs(out[1])) + math.sqrt(abs(out[2])) + math.sqrt(abs(out[3]))
+    elif p == 1.0:
+        out[4] = abs(out[0]) + abs(out[1]) + abs(out[2]) + abs(out[3])
+    else:
+        out[4] = abs(out[0]) ** p + abs(out[1]) ** p + abs(out[2]) ** p + abs(out[3]) ** p
+
+
+#: The flow augmented with the LD integrand: ``y = (theta1, theta2, p1, p2, L)``,
+#: ``params = [alpha, beta, p]``.
+ld_rhs = nb.cfunc(RHS_SIGNATURE, cache=True)(_ld_rhs)
+
+
+def _check_common(pend, tau, p, rtol, atol, mode):
+    if not isinstance(pend, DoublePendulum):
+        raise ValueError(f"pend must be a DoublePendulum, got {type(pend).__name__}")
+    tau = _validate.positive_scalar("tau", tau)
+    p = _validate.ld_exponent(p)
+    rtol = _validate.tolerance("rtol", rtol)
+    atol = _validate.tolerance("atol", atol)
+    if mode not in LD_MODES:
+        raise ValueError(f"mode must be one of {LD_MODES}, got {mode!r}")
+    return tau, p, rtol, atol
+
+
+def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="paper", max_steps=1_000_000):
+    """Integrate the LD of each state and return everything the callers need.
+
+    Returns
+    -------
+    ld : ndarray, shape (n,)
+        Forward LD values (NaN where the integration failed; see ``status``).
+    final : ndarray, shape (n, 4)
+        The states at t = tau.
+    stats : ndarray, shape (n, 4)
+        status, nfev, naccept, nreject (:data:`ldpend.integrate.STATS_FIELDS`).
+    energy_drift : ndarray, shape (n,)
+        H(final) - H(initial).
+    """
+    tau, p, rtol, atol = _check_common(pend, tau, p, rtol, atol, mode)
+    states = _validate.states_2d("states", states)
+    y0 = np.zeros((states.shape[0], 5))
+    y0[:, :4] = states
+    params = np.array([pend.alpha, pend.beta, p])
+    final, stats = solve_ensemble(ld_rhs, y0, params, tau, rtol=rtol, atol=atol, max_steps=max_steps)
+    ld = final[:, 4].copy()
+    ld[stats[:, 0] != 0] = np.nan
+    fin4 = np.ascontiguousarray(final[:, :4])
+    drift = _energy_batch(fin4, pend.alpha, pend.beta) - _energy_batch(states, pend.alpha, pend.beta)
+    return ld, fin4, stats, drift
+
+
+def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, *, mode="paper",
+                          max_steps=1_000_000, on_failure="raise"):
+    r"""Forward Lagrangian descriptor :math:`\mathcal L_f` of each state (paper, section 3).
+
+    Parameters
+    ----------
+    pend : DoublePendulum
+        The model.
+    states : array_like, shape (n, 4) or (4,)
+        Initial conditions :math:`(\theta_1, \theta_2, p_1, p_2)`.
+    tau : float
+        Integration time :math:`\tau > 0` (paper: 700).
+    p : float
+        Exponent of the p-norm integrand, :math:`0 < p \le 1` (paper: 1/2).
+    rtol, atol : float
+        Tolerances of the DOP853 error control (paper: 1e-8).
+    mode : {"paper"}
+        How the integral is computed (see the module docstring).
+    max_steps : int
+        Cap on step attempts per trajectory.
+    on_failure : {"raise", "nan"}
+        What to do when a trajectory fails: raise :class:`~ldpend.integrate.IntegrationError`
+        naming the failed rows, or return NaN there (with a :class:`RuntimeWarning`).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        :math:`\mathcal L_f(\mathbf x_0, \tau)` for each state.
+    """
+    if on_failure not in ("raise", "nan"):
+        raise ValueError(f"on_failure must be 'raise' or 'nan', got {on_failure!r}")
+    ld, _, stats, _ = integrate_ld(pend, states, tau=tau, p=p, rtol=rtol, atol=atol, mode=mode, max_steps=max_steps)
+    failed = np.flatnonzero(stats[:, 0] != 0)
+    if failed.size:
+        codes = sorted({STATUS_MESSAGES[int(c)] for c in stats[failed, 0]})
+        msg = f"{failed.size} of {len(ld)} trajectories failed ({'; '.join(codes)}); rows {failed[:10].tolist()}"
+        if on_failure == "raise":
+            raise IntegrationError(msg)
+        import warnings
+
+        warnings.warn(msg + "; their LD is NaN", RuntimeWarning, stacklevel=2)
+    return ld

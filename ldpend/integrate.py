@@ -1,0 +1,481 @@
+r"""An adaptive Dormand--Prince 8(5,3) integrator (DOP853) compiled with numba.
+
+The integrator knows nothing about the model.  It integrates any system given as a
+compiled callback with the one right-hand-side signature of ldpend,
+
+.. code-block:: python
+
+    rhs(t, y, params, out) -> None      # writes dy/dt into out
+
+where ``t`` is a float, ``y``, ``params`` and ``out`` are contiguous float64 arrays and
+``params`` is flat (``numba.cfunc(RHS_SIGNATURE)`` turns a Python function of that
+form into such a callback; see :data:`ldpend.model.pendulum_rhs`).  Passing the
+callback as a first-class function keeps the compiled integrator cacheable on disk.
+
+The method is Hairer's DOP853 (order 8, fifth- and third-order error estimates
+combined as in ``dop853.f``) with the step-size controller of SciPy's
+``solve_ivp(method="DOP853")``: the mixed error norm
+:math:`\mathrm{err} = |h|\,\|e_5\|^2/\sqrt{(\|e_5\|^2 + 0.01\|e_3\|^2)\,n}` with
+componentwise scale ``atol + rtol * max(|y_n|, |y_{n+1}|)``, the step factor
+``min(10, max(0.2, 0.9 err^{-1/8}))``, no growth right after a rejection, and the
+same initial-step heuristic.  So for the same problem and tolerances it takes the
+same steps as SciPy, about a hundred times faster.
+
+Every integration returns a status code, never a silent NaN:
+
+============  =====  ===========================================================
+name          code   meaning
+============  =====  ===========================================================
+SUCCESS       0      reached the final time
+MAX_STEPS     1      the cap on step attempts (``max_steps``) was reached
+STEP_TOO_SMALL 2     the step size fell below 10 ulp of t (stiff or singular)
+NOT_FINITE    3      the solution or its derivative became NaN or inf
+============  =====  ===========================================================
+
+Reference: E. Hairer, S. P. Nørsett, G. Wanner, *Solving Ordinary Differential
+Equations I*, 2nd ed., Springer (1993), section II.10.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numba import types
+
+from . import _dop853_coefficients as _coef
+
+__all__ = [
+    "RHS_SIGNATURE",
+    "SUCCESS",
+    "MAX_STEPS",
+    "STEP_TOO_SMALL",
+    "NOT_FINITE",
+    "STATUS_MESSAGES",
+    "IntegrationError",
+    "solve",
+    "solve_ensemble",
+    "crossings",
+]
+
+#: numba signature of a right-hand side: ``rhs(t, y, params, out)``.
+RHS_SIGNATURE = types.void(types.float64, types.float64[::1], types.float64[::1], types.float64[::1])
+_RHS = types.FunctionType(RHS_SIGNATURE)
+
+SUCCESS, MAX_STEPS, STEP_TOO_SMALL, NOT_FINITE = 0, 1, 2, 3
+STATUS_MESSAGES = {
+    SUCCESS: "success",
+    MAX_STEPS: "maximum number of steps reached",
+    STEP_TOO_SMALL: "step size became too small",
+    NOT_FINITE: "solution became NaN or infinite",
+}
+
+#: Columns of the statistics array returned with every integration.
+STATS_FIELDS = ("status", "nfev", "naccept", "nreject")
+
+_NS = _coef.N_STAGES  # 12
+_A = np.ascontiguousarray(_coef.A[:_NS, :_NS])
+_B = np.ascontiguousarray(_coef.B)
+_C = np.ascontiguousarray(_coef.C[:_NS])
+_E3 = np.ascontiguousarray(_coef.E3)
+_E5 = np.ascontiguousarray(_coef.E5)
+
+_SAFETY = 0.9
+_MIN_FACTOR = 0.2
+_MAX_FACTOR = 10.0
+_ERROR_EXPONENT = -1.0 / 8.0
+
+
+class IntegrationError(RuntimeError):
+    """Raised when integrations failed and the caller asked for failures to raise."""
+
+
+@nb.njit(cache=True)
+def _step(rhs, t, y, f0, h, params, K, ynew, tmp):
+    """One DOP853 step of size h from (t, y) with f0 = f(t, y).
+
+    Fills the 13 stage derivatives in K (K[12] = f(t+h, ynew), the FSAL stage) and ynew.
+    """
+    n = y.shape[0]
+    for i in range(n):
+        K[0, i] = f0[i]
+    for s in range(1, _NS):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                acc += _A[s, j] * K[j, i]
+            tmp[i] = y[i] + h * acc
+        rhs(t + _C[s] * h, tmp, params, K[s])
+    for i in range(n):
+        acc = 0.0
+        for j in range(_NS):
+            acc += _B[j] * K[j, i]
+        ynew[i] = y[i] + h * acc
+    rhs(t + h, ynew, params, K[_NS])
+
+
+@nb.njit(cache=True)
+def _error_norm(K, h, y, ynew, rtol, atol):
+    n = y.shape[0]
+    e5 = 0.0
+    e3 = 0.0
+    for i in range(n):
+        sc = atol + rtol * max(abs(y[i]), abs(ynew[i]))
+        a5 = 0.0
+        a3 = 0.0
+        for j in range(_NS + 1):
+            a5 += _E5[j] * K[j, i]
+            a3 += _E3[j] * K[j, i]
+        a5 /= sc
+        a3 /= sc
+        e5 += a5 * a5
+        e3 += a3 * a3
+    if e5 == 0.0 and e3 == 0.0:
+        return 0.0
+    return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+
+
+@nb.njit(cache=True)
+def _rms_scaled(a, y, rtol, atol):
+    acc = 0.0
+    for i in range(a.shape[0]):
+        q = a[i] / (atol + abs(y[i]) * rtol)
+        acc += q * q
+    return math.sqrt(acc / a.shape[0])
+
+
+@nb.njit(cache=True)
+def _initial_step(rhs, t0, y0, f0, params, direction, span, rtol, atol, tmp, f1):
+    """SciPy's ``select_initial_step`` (Hairer's heuristic) for an order-7 error estimate."""
+    d0 = _rms_scaled(y0, y0, rtol, atol)
+    d1 = _rms_scaled(f0, y0, rtol, atol)
+    if d0 < 1e-5 or d1 < 1e-5:
+        h0 = 1e-6
+    else:
+        h0 = 0.01 * d0 / d1
+    h0 = min(h0, span)
+    for i in range(y0.shape[0]):
+        tmp[i] = y0[i] + h0 * direction * f0[i]
+    rhs(t0 + h0 * direction, tmp, params, f1)
+    for i in range(y0.shape[0]):
+        tmp[i] = f1[i] - f0[i]
+    d2 = _rms_scaled(tmp, y0, rtol, atol) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    return min(100.0 * h0, h1, span)
+
+
+@nb.njit(cache=True)
+def _all_finite(a):
+    for i in range(a.shape[0]):
+        if not math.isfinite(a[i]):
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _integrate(rhs, t0, t1, y0, params, rtol, atol, max_steps, event_index, event_period, events, stats):
+    """Core loop.  Returns the final state; fills stats = (status, nfev, naccept, nreject).
+
+    If ``event_index >= 0``, every upward crossing of ``y[event_index]`` through an integer
+    multiple of ``event_period`` is located by Newton's method on the length of a fresh
+    DOP853 step from the start of the step that contains it, and stored as a row
+    ``(t, y...)`` of ``events`` (at most ``events.shape[0]``; stats[4] counts them).
+    """
+    n = y0.shape[0]
+    y = y0.copy()
+    ynew = np.empty(n)
+    f = np.empty(n)
+    tmp = np.empty(n)
+    f1 = np.empty(n)
+    K = np.empty((_NS + 1, n))
+    K2 = np.empty((_NS + 1, n))
+    yev = np.empty(n)
+    nfev = 0
+    naccept = 0
+    nreject = 0
+    nevents = 0
+    status = SUCCESS
+    direction = 1.0 if t1 >= t0 else -1.0
+    span = abs(t1 - t0)
+    t = t0
+    if span == 0.0:
+        stats[0] = SUCCESS
+        stats[1] = 0
+        stats[2] = 0
+        stats[3] = 0
+        stats[4] = 0
+        return y
+    rhs(t, y, params, f)
+    nfev += 1
+    if not _all_finite(f):
+        stats[0] = NOT_FINITE
+        stats[1] = nfev
+        stats[2] = 0
+        stats[3] = 0
+        stats[4] = 0
+        return y
+    h_abs = _initial_step(rhs, t0, y, f, params, direction, span, rtol, atol, tmp, f1)
+    nfev += 1
+    while direction * (t - t1) < 0.0:
+        if naccept + nreject >= max_steps:
+            status = MAX_STEPS
+            break
+        min_step = 10.0 * abs(np.nextafter(t, direction * np.inf) - t)
+        if h_abs < min_step:
+            h_abs = min_step
+        accepted = False
+        rejected = False
+        while not accepted:
+            if h_abs < min_step:
+                status = STEP_TOO_SMALL
+                break
+            if naccept + nreject >= max_steps:
+                status = MAX_STEPS
+                break
+            t_new = t + direction * h_abs
+            if direction * (t_new - t1) > 0.0:
+                t_new = t1
+            h = t_new - t
+            h_abs = abs(h)
+            _step(rhs, t, y, f, h, params, K, ynew, tmp)
+            nfev += _NS
+            err = _error_norm(K, h, y, ynew, rtol, atol)
+            if not math.isfinite(err):
+                h_abs *= _MIN_FACTOR
+                rejected = True
+                nreject += 1
+            elif err < 1.0:
+                if err == 0.0:
+                    factor = _MAX_FACTOR
+                else:
+                    factor = min(_MAX_FACTOR, _SAFETY * err**_ERROR_EXPONENT)
+                if rejected:
+                    factor = min(1.0, factor)
+                h_abs *= factor
+                accepted = True
+                naccept += 1
+            else:
+                h_abs *= max(_MIN_FACTOR, _SAFETY * err**_ERROR_EXPONENT)
+                rejected = True
+                nreject += 1
+        if not accepted:
+            break
+        if event_index >= 0 and direction > 0.0:
+            k_old = math.floor(y[event_index] / event_period)
+            k_new = math.floor(ynew[event_index] / event_period)
+            k = k_old + 1.0
+            while k <= k_new and nevents < events.shape[0]:
+                level = k * event_period
+                h_star, used = _locate(rhs, t, y, f, h, ynew[event_index], params, event_index, level, K2, yev, tmp)
+                nfev += used
+                if K2[_NS, event_index] > 0.0:
+                    events[nevents, 0] = t + h_star
+                    for i in range(n):
+                        events[nevents, 1 + i] = yev[i]
+                    nevents += 1
+                k += 1.0
+        t = t_new
+        for i in range(n):
+            y[i] = ynew[i]
+            f[i] = K[_NS, i]
+        if not _all_finite(y) or not _all_finite(f):
+            status = NOT_FINITE
+            break
+    stats[0] = status
+    stats[1] = nfev
+    stats[2] = naccept
+    stats[3] = nreject
+    stats[4] = nevents
+    return y
+
+
+@nb.njit(cache=True)
+def _locate(rhs, t, y, f, h, y_end_index, params, index, level, K2, yev, tmp):
+    """Find h* in (0, h] with y(t + h*)[index] = level, y(t + h*) from one fresh DOP853 step.
+
+    Newton's method on the step length, d y[index] / d h* = f_index at the stepped point
+    (the FSAL stage of that step), safeguarded by bisection on the bracket [0, h].  The
+    located point is as accurate as a full DOP853 step from (t, y), not the nearest step.
+    Returns (h*, number of right-hand-side evaluations); yev holds the state, K2[12] its
+    derivative.
+    """
+    lo = 0.0
+    hi = h
+    g_lo = y[index] - level
+    g_hi = y_end_index - level
+    # linear interpolation as the first guess
+    hs = h * g_lo / (g_lo - g_hi) if g_lo != g_hi else 0.5 * h
+    used = 0
+    tol = 4e-16 * max(1.0, abs(level))
+    for _ in range(30):
+        _step(rhs, t, y, f, hs, params, K2, yev, tmp)
+        used += _NS
+        g = yev[index] - level
+        if abs(g) <= tol:
+            break
+        if g < 0.0:
+            lo = hs
+        else:
+            hi = hs
+        dg = K2[_NS, index]
+        hn = hs - g / dg if dg != 0.0 else 0.5 * (lo + hi)
+        if not (lo < hn < hi):
+            hn = 0.5 * (lo + hi)
+        if abs(hn - hs) <= 1e-15 * abs(h):
+            hs = hn
+            _step(rhs, t, y, f, hs, params, K2, yev, tmp)
+            used += _NS
+            break
+        hs = hn
+    return hs, used
+
+
+_SIG_SOLVE = types.float64[::1](
+    _RHS, types.float64, types.float64, types.float64[::1], types.float64[::1],
+    types.float64, types.float64, types.int64, types.int64[::1],
+)
+
+
+@nb.njit(_SIG_SOLVE, cache=True)
+def _solve_one(rhs, t0, t1, y0, params, rtol, atol, max_steps, stats):
+    events = np.empty((0, y0.shape[0] + 1))
+    return _integrate(rhs, t0, t1, y0, params, rtol, atol, max_steps, -1, 1.0, events, stats)
+
+
+@nb.njit(
+    types.float64[:, ::1](
+        _RHS, types.float64, types.float64, types.float64[:, ::1], types.float64[::1],
+        types.float64, types.float64, types.int64, types.int64[:, ::1],
+    ),
+    cache=True,
+    parallel=True,
+)
+def _solve_many(rhs, t0, t1, y0s, params, rtol, atol, max_steps, stats):
+    n = y0s.shape[0]
+    out = np.empty_like(y0s)
+    for i in nb.prange(n):
+        events = np.empty((0, y0s.shape[1] + 1))
+        out[i] = _integrate(rhs, t0, t1, y0s[i], params, rtol, atol, max_steps, -1, 1.0, events, stats[i])
+    return out
+
+
+@nb.njit(
+    types.float64[:, :, ::1](
+        _RHS, types.float64, types.float64, types.float64[:, ::1], types.float64[::1],
+        types.float64, types.float64, types.int64, types.int64, types.float64, types.int64,
+        types.int64[:, ::1],
+    ),
+    cache=True,
+    parallel=True,
+)
+def _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, max_steps, index, period, max_events, stats):
+    n = y0s.shape[0]
+    out = np.full((n, max_events, y0s.shape[1] + 1), np.nan)
+    for i in nb.prange(n):
+        _integrate(rhs, t0, t1, y0s[i], params, rtol, atol, max_steps, index, period, out[i], stats[i])
+    return out
+
+
+def _check_rhs(rhs):
+    if not hasattr(rhs, "address") or not hasattr(rhs, "_sig"):
+        raise ValueError("rhs must be a numba.cfunc compiled with ldpend.integrate.RHS_SIGNATURE")
+    if rhs._sig != RHS_SIGNATURE:
+        raise ValueError(f"rhs has signature {rhs._sig}, expected {RHS_SIGNATURE}")
+
+
+def _prepare(rhs, y0s, params, t0, t1, rtol, atol, max_steps):
+    from . import _validate as v
+
+    _check_rhs(rhs)
+    t0 = v.finite_scalar("t0", t0)
+    t1 = v.finite_scalar("t1", t1)
+    rtol = v.tolerance("rtol", rtol)
+    atol = v.tolerance("atol", atol)
+    max_steps = v.positive_int("max_steps", max_steps)
+    params = np.ascontiguousarray(v.finite_array("params", params).ravel())
+    y0s = v.finite_array("y0", y0s)
+    if y0s.ndim == 1:
+        y0s = y0s[None, :]
+    if y0s.ndim != 2 or y0s.shape[0] < 1 or y0s.shape[1] < 1:
+        raise ValueError(f"y0 must have shape (n, dim) with n >= 1, got {y0s.shape}")
+    return rhs, np.ascontiguousarray(y0s), params, t0, t1, rtol, atol, max_steps
+
+
+def solve(rhs, y0, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_000):
+    """Integrate one initial condition from ``t0`` to ``t1`` (either direction).
+
+    Parameters
+    ----------
+    rhs : numba cfunc
+        Right-hand side with :data:`RHS_SIGNATURE`.
+    y0 : array_like, shape (dim,)
+        Initial state.
+    params : array_like
+        Flat parameter array passed to ``rhs``.
+    t1, t0 : float
+        Final and initial times; ``t1 < t0`` integrates backwards.
+    rtol, atol : float
+        Relative and absolute tolerances of the error control (0 < tol < 1).
+    max_steps : int
+        Cap on step attempts (accepted + rejected).
+
+    Returns
+    -------
+    y : ndarray, shape (dim,)
+        The state at ``t1`` (at the failure time when ``stats["status"] != 0``).
+    stats : dict
+        ``status`` (see module docstring), ``nfev``, ``naccept``, ``nreject``.
+    """
+    rhs, y0s, params, t0, t1, rtol, atol, max_steps = _prepare(rhs, y0, params, t0, t1, rtol, atol, max_steps)
+    if y0s.shape[0] != 1:
+        raise ValueError("y0 must be a single state; use solve_ensemble for many")
+    stats = np.zeros(5, dtype=np.int64)
+    y = _solve_one(rhs, t0, t1, y0s[0], params, rtol, atol, max_steps, stats)
+    return y, dict(zip(STATS_FIELDS, (int(s) for s in stats[:4])))
+
+
+def solve_ensemble(rhs, y0s, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_000):
+    """Integrate many initial conditions in parallel (numba threads, one trajectory each).
+
+    Same parameters as :func:`solve` with ``y0s`` of shape (n, dim).  Returns the final
+    states, shape (n, dim), and an int64 array of shape (n, 4) whose columns are
+    :data:`STATS_FIELDS` (status, nfev, naccept, nreject).
+    """
+    rhs, y0s, params, t0, t1, rtol, atol, max_steps = _prepare(rhs, y0s, params, t0, t1, rtol, atol, max_steps)
+    stats = np.zeros((y0s.shape[0], 5), dtype=np.int64)
+    out = _solve_many(rhs, t0, t1, y0s, params, rtol, atol, max_steps, stats)
+    return out, stats[:, :4].copy()
+
+
+def crossings(rhs, y0s, params, t1, *, index, period, max_crossings=10_000, rtol=1e-8, atol=1e-8,
+              max_steps=10_000_000):
+    """Upward crossings of ``y[index]`` through integer multiples of ``period`` for t in (0, t1].
+
+    Each crossing is located by Newton's method on the length of a DOP853 step taken from
+    the start of the step that contains it, so it is as accurate as the integration itself.
+
+    Returns
+    -------
+    events : list of ndarray
+        For each initial condition, an array of shape (k, 1 + dim): rows ``(t, y...)``.
+    stats : ndarray, shape (n, 4)
+        status, nfev, naccept, nreject per initial condition.
+    """
+    from . import _validate as v
+
+    rhs, y0s, params, t0, t1, rtol, atol, max_steps = _prepare(rhs, y0s, params, 0.0, t1, rtol, atol, max_steps)
+    if t1 <= 0.0:
+        raise ValueError(f"t1 must be > 0 for crossings, got {t1!r}")
+    index = int(index)
+    if not 0 <= index < y0s.shape[1]:
+        raise ValueError(f"index must be in [0, {y0s.shape[1]}), got {index}")
+    period = v.positive_scalar("period", period)
+    max_crossings = v.positive_int("max_crossings", max_crossings)
+    stats = np.zeros((y0s.shape[0], 5), dtype=np.int64)
+    out = _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, max_steps, index, period, max_crossings, stats)
+    events = [out[i, : stats[i, 4]].copy() for i in range(y0s.shape[0])]
+    return events, stats[:, :4].copy()

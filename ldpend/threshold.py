@@ -1,0 +1,267 @@
+r"""The adaptive histogram threshold and the chaotic fraction (paper, section 3).
+
+The paper classifies a point as chaotic when the logarithm of its indicator lies above a
+threshold read off the histogram of the ensemble's log-indicator values:
+
+* two peaks (regular on the left, chaotic on the right): the threshold is the lowest
+  column between them;
+* one peak: the whole ensemble is regular or the whole ensemble is chaotic.
+
+The paper does not say how peaks are found, how many bins are used, or how a single peak
+is judged.  The rules implemented here, all parameters of :func:`histogram_threshold`:
+
+* **Values.** :math:`\log_{10}` of the indicator.  NaN is *invalid* (not classified, not in
+  the histogram, counted in ``n_invalid``).  Zero (:math:`\log = -\infty`) is regular and
+  :math:`+\infty` chaotic; neither enters the histogram.  Negative values are an error.
+* **Bins.** ``bins`` equal-width bins over the finite log-values; by default the Rice rule
+  :math:`\lceil 2 N^{1/3}\rceil` clipped to [10, 100] (22 bins for N = 1000, 44 for 10⁴).
+  Constant input gives one bin of width 1 around the value.
+* **Peaks.** Local maxima of the counts smoothed by a 3-bin moving average whose
+  topographic prominence is at least ``min_prominence`` (default 5 %) of the highest
+  smoothed count.  With two or more, the two most prominent are the regular and chaotic
+  peaks; the threshold is the centre of the lowest *raw* column between them (ties: the one
+  nearest the midpoint), and a point is chaotic iff :math:`\log_{10}` (value) exceeds it.
+* **One peak.** The ensemble is all chaotic if the peak's centre lies above
+  ``single_peak_level`` (in :math:`\log_{10}` units), else all regular; with no level given
+  it is all regular.  :func:`classify` supplies a level per indicator from one scale-free
+  criterion, the mean relative LD difference between neighbours
+  :math:`\delta` (:math:`\delta = D` for D and R, :math:`C\sigma/\mathcal L` for C,
+  :math:`S\sigma^2/\mathcal L` for S, with :math:`\mathcal L` the ensemble's median LD):
+  a single peak at :math:`\delta > 10^{-2}` (neighbours' LDs differ by more than 1 %) is
+  chaotic.  Regular orbits have an LD that is smooth in the initial condition, so
+  :math:`\delta \sim \sigma\,|\nabla\log\mathcal L|` stays well below that for
+  :math:`\sigma = 10^{-4}`; chaotic orbits decorrelate within :math:`\tau = 700` and give
+  :math:`\delta` of order :math:`10^{-1}`.
+* **No finite value**: modality 0, threshold NaN, every point unclassified (NA).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy.signal import find_peaks
+
+from . import _validate
+from .indicators import INDICATORS
+
+__all__ = ["ThresholdResult", "histogram_threshold", "classify", "Classification", "chaotic_fraction",
+           "single_peak_levels"]
+
+
+@dataclass
+class ThresholdResult:
+    """Result of :func:`histogram_threshold`.
+
+    Attributes
+    ----------
+    threshold : float
+        Indicator value above which a point is chaotic (``10**log10_threshold``); ``+inf``
+        when the ensemble is all regular, ``0.0`` (log ``-inf``) when all chaotic, NaN when
+        nothing could be classified.
+    log10_threshold : float
+    modality : int
+        0 (no finite value), 1 (one peak) or 2 (two peaks or more; the two most prominent used).
+    counts, edges : ndarray
+        The histogram of log10 values used (raw counts and bin edges).
+    peaks : tuple of int
+        Bin indices of the peak(s) used.
+    single_peak : str or None
+        ``"regular"`` or ``"chaotic"`` for modality 1, else None.
+    n_used, n_invalid : int
+        Values in the histogram; NaN values (unclassified).
+    """
+
+    threshold: float
+    log10_threshold: float
+    modality: int
+    counts: np.ndarray
+    edges: np.ndarray
+    peaks: tuple = ()
+    single_peak: str | None = None
+    n_used: int = 0
+    n_invalid: int = 0
+
+    @property
+    def centers(self) -> np.ndarray:
+        """Centres of the histogram bins (log10 units)."""
+        return 0.5 * (self.edges[1:] + self.edges[:-1])
+
+    def classify(self, values) -> pd.arrays.BooleanArray:
+        """True (chaotic), False (regular) or NA (NaN value or no threshold) for each value."""
+        v = np.asarray(values, dtype=float)
+        out = pd.array(np.zeros(v.shape, dtype=bool), dtype="boolean")
+        if math.isnan(self.log10_threshold):
+            out[:] = pd.NA
+            return out
+        with np.errstate(divide="ignore"):
+            lv = np.log10(v)
+        chaotic = lv > self.log10_threshold
+        out[:] = chaotic
+        out[np.isnan(v)] = pd.NA
+        return out
+
+
+def _rice_bins(n: int) -> int:
+    return int(min(100, max(10, math.ceil(2.0 * n ** (1.0 / 3.0)))))
+
+
+def histogram_threshold(values, *, bins=None, single_peak_level=None, min_prominence=0.05) -> ThresholdResult:
+    """The paper's adaptive threshold on the histogram of log10(values) (rules in the module docstring).
+
+    Parameters
+    ----------
+    values : array_like
+        Indicator values (>= 0; NaN allowed and ignored; 0 and +inf allowed).
+    bins : int, optional
+        Number of histogram bins (default: Rice rule clipped to [10, 100]).
+    single_peak_level : float, optional
+        log10 level above which a lone peak means "all chaotic" (default: a lone peak is regular).
+    min_prominence : float
+        Minimum prominence of a peak, as a fraction of the highest smoothed count (0 < f < 1).
+
+    Returns
+    -------
+    ThresholdResult
+    """
+    v = np.asarray(values, dtype=float).ravel()
+    if np.any(v < 0):
+        raise ValueError("values must be >= 0 (indicators are non-negative) or NaN")
+    if bins is not None:
+        bins = _validate.positive_int("bins", bins)
+    if single_peak_level is not None:
+        single_peak_level = _validate.finite_scalar("single_peak_level", single_peak_level)
+    min_prominence = _validate.positive_scalar("min_prominence", min_prominence)
+    if min_prominence >= 1.0:
+        raise ValueError(f"min_prominence must be < 1, got {min_prominence!r}")
+    n_invalid = int(np.isnan(v).sum())
+    with np.errstate(divide="ignore"):
+        lv = np.log10(v[~np.isnan(v)])
+    finite = lv[np.isfinite(lv)]
+    if finite.size == 0:
+        return ThresholdResult(math.nan, math.nan, 0, np.zeros(0, dtype=np.int64), np.zeros(1), (), None, 0, n_invalid)
+    nb = bins if bins is not None else _rice_bins(finite.size)
+    lo, hi = float(finite.min()), float(finite.max())
+    if hi - lo <= 1e-12 * max(1.0, abs(lo)):
+        counts, edges = np.histogram(finite, bins=1, range=(lo - 0.5, hi + 0.5))
+    else:
+        counts, edges = np.histogram(finite, bins=nb, range=(lo, hi))
+    centers = 0.5 * (edges[1:] + edges[:-1])
+    peaks = _peaks(counts, min_prominence)
+    if len(peaks) >= 2:
+        left, right = sorted(peaks[:2])
+        seg = counts[left : right + 1]
+        cand = np.flatnonzero(seg == seg.min()) + left
+        mid = 0.5 * (left + right)
+        k = int(cand[np.argmin(np.abs(cand - mid))])
+        lt = float(centers[k])
+        return ThresholdResult(10.0**lt, lt, 2, counts, edges, (left, right), None, int(finite.size), n_invalid)
+    peak = peaks[0]
+    chaotic = single_peak_level is not None and centers[peak] > single_peak_level
+    lt = -math.inf if chaotic else math.inf
+    return ThresholdResult(10.0**lt, lt, 1, counts, edges, (peak,), "chaotic" if chaotic else "regular",
+                           int(finite.size), n_invalid)
+
+
+def _peaks(counts, min_prominence):
+    """Bin indices of the prominent peaks of the 3-bin smoothed histogram, most prominent first."""
+    c = counts.astype(float)
+    if c.size < 3:
+        return [int(np.argmax(c))]
+    padded = np.concatenate([[c[0]], c, [c[-1]]])
+    smooth = (padded[:-2] + padded[1:-1] + padded[2:]) / 3.0
+    # zero padding on both sides lets a peak sit in the first or last bin
+    ext = np.concatenate([[0.0], smooth, [0.0]])
+    idx, props = find_peaks(ext, prominence=min_prominence * smooth.max())
+    if idx.size == 0:
+        return [int(np.argmax(smooth))]
+    order = np.argsort(-props["prominences"], kind="stable")
+    # map back to raw bins: the highest raw column within one bin of each smoothed peak
+    out = []
+    for j in idx[order] - 1:
+        lo, hi = max(0, j - 1), min(c.size, j + 2)
+        out.append(int(lo + np.argmax(c[lo:hi])))
+    return out
+
+
+def single_peak_levels(table, spacing=None, delta=1e-2) -> dict:
+    r"""log10 levels per indicator that judge a lone histogram peak (module docstring).
+
+    ``delta`` is the critical mean relative LD difference between neighbours.
+    """
+    delta = _validate.positive_scalar("delta", delta)
+    if spacing is None:
+        spacing = table.attrs.get("spacing")
+    spacing = _validate.positive_scalar("spacing", spacing)
+    ld = np.asarray(table["LD"], dtype=float)
+    ld = ld[np.isfinite(ld) & (ld > 0)]
+    med = float(np.median(ld)) if ld.size else math.nan
+    return {
+        "D": math.log10(delta),
+        "R": math.log10(delta),
+        "C": math.log10(delta * med / spacing) if ld.size else math.nan,
+        "S": math.log10(delta * med / spacing**2) if ld.size else math.nan,
+    }
+
+
+@dataclass
+class Classification:
+    """Result of :func:`classify`: the table with ``chaotic_<X>`` columns, thresholds and fractions."""
+
+    table: pd.DataFrame
+    thresholds: dict = field(default_factory=dict)
+    fractions: dict = field(default_factory=dict)
+
+    def summary(self) -> pd.DataFrame:
+        """One row per indicator: chaotic fraction, threshold, modality."""
+        rows = []
+        for name, th in self.thresholds.items():
+            rows.append({"indicator": name, "chaotic_fraction": self.fractions[name], "threshold": th.threshold,
+                         "log10_threshold": th.log10_threshold, "modality": th.modality,
+                         "single_peak": th.single_peak, "n_classified": th.n_used})
+        return pd.DataFrame(rows).set_index("indicator")
+
+
+def chaotic_fraction(flags) -> float:
+    """Fraction of chaotic points among the classified ones (NA ignored); NaN if none."""
+    arr = pd.array(flags, dtype="boolean")
+    known = ~arr.isna()
+    n = int(known.sum())
+    return float(arr[known].sum()) / n if n else math.nan
+
+
+def classify(table, indicators=INDICATORS, *, spacing=None, delta=1e-2, bins=None, min_prominence=0.05):
+    """Classify each point of a :func:`~ldpend.chaos_indicators` table by each indicator.
+
+    Each indicator gets its own :func:`histogram_threshold` from the ensemble itself, with
+    the single-peak level of :func:`single_peak_levels`.  Rows with a failed integration
+    (``status != 0``) are left unclassified (NA).
+
+    Returns
+    -------
+    Classification
+        ``table`` (a copy with boolean columns ``chaotic_D`` ...), ``thresholds`` and
+        ``fractions`` keyed by indicator name.
+    """
+    if not isinstance(table, pd.DataFrame):
+        raise ValueError("table must be a pandas DataFrame from chaos_indicators")
+    unknown = [x for x in indicators if x not in INDICATORS or x not in table.columns]
+    if unknown or not indicators:
+        raise ValueError(f"indicators must be a non-empty subset of {INDICATORS} present in table, got {indicators!r}")
+    levels = single_peak_levels(table, spacing, delta)
+    out = table.copy()
+    failed = np.asarray(table["status"] != 0) if "status" in table.columns else np.zeros(len(table), bool)
+    thresholds, fractions = {}, {}
+    for name in indicators:
+        vals = np.asarray(table[name], dtype=float).copy()
+        vals[failed] = np.nan
+        lvl = levels[name]
+        th = histogram_threshold(vals, bins=bins, min_prominence=min_prominence,
+                                 single_peak_level=None if math.isnan(lvl) else lvl)
+        flags = th.classify(vals)
+        out[f"chaotic_{name}"] = flags
+        thresholds[name] = th
+        fractions[name] = chaotic_fraction(flags)
+    return Classification(out, thresholds, fractions)
