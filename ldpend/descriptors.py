@@ -16,6 +16,13 @@ adaptive error control (the LD is part of the error norm), the angles are integr
 raw (unwrapped), and every trajectory is integrated on its own.  Its accuracy is
 limited by the square-root cusps of the integrand where a component of
 :math:`\mathbf f` vanishes; the fast-LD mode (issue 3) will remove that limit.
+
+The paper does not say how its relative error control treated the angles, which wind to
+thousands of radians by τ = 700 at high energy.  With ``angles="raw"`` the error scale of
+θ2 is ``rtol·|θ2|`` and loosens by that factor: energy is then kept only to 3–4 digits on
+some orbits (α = σ = 1, H0 = 20: worst relative drift 4e-4 over 100 orbits).  The default
+``angles="wrapped"`` caps |θ_i| at π in the error scale, i.e. controls the error of the
+angle modulo 2π, which is what the dynamics depends on; everything else is as the paper.
 """
 
 from __future__ import annotations
@@ -29,9 +36,22 @@ from . import _validate
 from .integrate import RHS_SIGNATURE, STATUS_MESSAGES, IntegrationError, solve_ensemble
 from .model import DoublePendulum, _energy_batch, rhs_kernel
 
-__all__ = ["lagrangian_descriptor", "ld_rhs", "LD_MODES", "integrate_ld"]
+__all__ = ["lagrangian_descriptor", "ld_rhs", "LD_MODES", "ANGLE_MODES", "angle_scale_cap", "integrate_ld"]
 
 LD_MODES = ("paper",)
+#: How the error control treats the angles: "wrapped" caps |theta_i| at pi in the error scale
+#: (the tolerance of the angle mod 2*pi), "raw" uses the unwrapped angle as SciPy would.
+ANGLE_MODES = ("wrapped", "raw")
+
+
+def angle_scale_cap(angles, dim):
+    """The ``scale_cap`` array for :func:`ldpend.integrate.solve_ensemble` (first two components are angles)."""
+    if angles not in ANGLE_MODES:
+        raise ValueError(f"angles must be one of {ANGLE_MODES}, got {angles!r}")
+    cap = np.full(dim, np.inf)
+    if angles == "wrapped":
+        cap[:2] = math.pi
+    return cap
 
 
 def _ld_rhs(t, y, params, out):
@@ -62,7 +82,8 @@ def _check_common(pend, tau, p, rtol, atol, mode):
     return tau, p, rtol, atol
 
 
-def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="paper", max_steps=1_000_000):
+def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="paper", angles="wrapped",
+                 max_steps=1_000_000):
     """Integrate the LD of each state and return everything the callers need.
 
     Returns
@@ -81,7 +102,8 @@ def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="
     y0 = np.zeros((states.shape[0], 5))
     y0[:, :4] = states
     params = np.array([pend.alpha, pend.beta, p])
-    final, stats = solve_ensemble(ld_rhs, y0, params, tau, rtol=rtol, atol=atol, max_steps=max_steps)
+    final, stats = solve_ensemble(ld_rhs, y0, params, tau, rtol=rtol, atol=atol, max_steps=max_steps,
+                                  scale_cap=angle_scale_cap(angles, 5))
     ld = final[:, 4].copy()
     ld[stats[:, 0] != 0] = np.nan
     fin4 = np.ascontiguousarray(final[:, :4])
@@ -90,7 +112,7 @@ def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="
 
 
 def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, *, mode="paper",
-                          max_steps=1_000_000, on_failure="raise"):
+                          angles="wrapped", max_steps=1_000_000, on_failure="raise"):
     r"""Forward Lagrangian descriptor :math:`\mathcal L_f` of each state (paper, section 3).
 
     Parameters
@@ -107,6 +129,8 @@ def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, 
         Tolerances of the DOP853 error control (paper: 1e-8).
     mode : {"paper"}
         How the integral is computed (see the module docstring).
+    angles : {"wrapped", "raw"}
+        Error scale of the angles (see the module docstring).
     max_steps : int
         Cap on step attempts per trajectory.
     on_failure : {"raise", "nan"}
@@ -120,7 +144,8 @@ def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, 
     """
     if on_failure not in ("raise", "nan"):
         raise ValueError(f"on_failure must be 'raise' or 'nan', got {on_failure!r}")
-    ld, _, stats, _ = integrate_ld(pend, states, tau=tau, p=p, rtol=rtol, atol=atol, mode=mode, max_steps=max_steps)
+    ld, _, stats, _ = integrate_ld(pend, states, tau=tau, p=p, rtol=rtol, atol=atol, mode=mode, angles=angles,
+                                   max_steps=max_steps)
     failed = np.flatnonzero(stats[:, 0] != 0)
     if failed.size:
         codes = sorted({STATUS_MESSAGES[int(c)] for c in stats[failed, 0]})

@@ -78,7 +78,8 @@ def indicators_from_ld(ld0, ld_nb, spacing, valid=None):
 
 
 def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-8, atol=1e-8, *,
-                     p=0.5, mode="paper", max_steps=1_000_000, progress=False, chunk_size=None):
+                     p=0.5, mode="paper", angles="wrapped", max_steps=1_000_000, progress=False,
+                     chunk_size=None):
     r"""LD and the chaos indicators D, R, C, S for points (theta1, p1) of Σ(H0).
 
     Each point costs five trajectories: the point and its four neighbours (θ1 ± s, p1),
@@ -103,6 +104,8 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
         LD exponent (paper: 1/2).
     mode : {"paper"}
         LD computation mode (:func:`ldpend.lagrangian_descriptor`).
+    angles : {"wrapped", "raw"}
+        Error scale of the angles (:mod:`ldpend.descriptors`).
     progress : bool
         Show a progress bar on stderr.
     chunk_size : int, optional
@@ -113,7 +116,7 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
     pandas.DataFrame
         One row per point: ``theta1, p1, LD, D, R, C, S``, ``n_dirs`` (directions used),
         ``energy_drift`` (H(τ) − H0 of the central trajectory), ``status`` (0 when all five
-        integrations succeeded, else the first non-zero status code), ``nfev`` (right-hand-side
+        integrations succeeded, else the largest status code among them), ``nfev`` (right-hand-side
         evaluations of the five trajectories).  ``attrs`` records the settings.
     """
     energy = pend.check_energy(energy)
@@ -145,7 +148,7 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
         v = valid[sl]
         batch = np.concatenate([c, nb_states[sl][v]])
         ld, _, stats, dr = integrate_ld(pend, batch, tau=tau, p=p, rtol=rtol, atol=atol, mode=mode,
-                                        max_steps=max_steps)
+                                        angles=angles, max_steps=max_steps)
         m = c.shape[0]
         ld0[sl] = ld[:m]
         drift[sl] = dr[:m]
@@ -178,6 +181,6 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
     })
     df.attrs.update({
         "alpha": pend.alpha, "sigma": pend.sigma, "energy": energy, "tau": tau, "spacing": spacing,
-        "rtol": rtol, "atol": atol, "p": p, "mode": mode,
+        "rtol": rtol, "atol": atol, "p": p, "mode": mode, "angles": angles,
     })
     return df

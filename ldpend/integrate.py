@@ -16,7 +16,8 @@ The method is Hairer's DOP853 (order 8, fifth- and third-order error estimates
 combined as in ``dop853.f``) with the step-size controller of SciPy's
 ``solve_ivp(method="DOP853")``: the mixed error norm
 :math:`\mathrm{err} = |h|\,\|e_5\|^2/\sqrt{(\|e_5\|^2 + 0.01\|e_3\|^2)\,n}` with
-componentwise scale ``atol + rtol * max(|y_n|, |y_{n+1}|)``, the step factor
+componentwise scale ``atol + rtol * max(|y_n|, |y_{n+1}|)`` (optionally capped per component,
+see ``scale_cap``), the step factor
 ``min(10, max(0.2, 0.9 err^{-1/8}))``, no growth right after a rejection, and the
 same initial-step heuristic.  So for the same problem and tolerances it takes the
 same steps as SciPy, about a hundred times faster.
@@ -116,12 +117,12 @@ def _step(rhs, t, y, f0, h, params, K, ynew, tmp):
 
 
 @nb.njit(cache=True)
-def _error_norm(K, h, y, ynew, rtol, atol):
+def _error_norm(K, h, y, ynew, rtol, atol, cap):
     n = y.shape[0]
     e5 = 0.0
     e3 = 0.0
     for i in range(n):
-        sc = atol + rtol * max(abs(y[i]), abs(ynew[i]))
+        sc = atol + rtol * min(max(abs(y[i]), abs(ynew[i])), cap[i])
         a5 = 0.0
         a3 = 0.0
         for j in range(_NS + 1):
@@ -137,19 +138,19 @@ def _error_norm(K, h, y, ynew, rtol, atol):
 
 
 @nb.njit(cache=True)
-def _rms_scaled(a, y, rtol, atol):
+def _rms_scaled(a, y, rtol, atol, cap):
     acc = 0.0
     for i in range(a.shape[0]):
-        q = a[i] / (atol + abs(y[i]) * rtol)
+        q = a[i] / (atol + min(abs(y[i]), cap[i]) * rtol)
         acc += q * q
     return math.sqrt(acc / a.shape[0])
 
 
 @nb.njit(cache=True)
-def _initial_step(rhs, t0, y0, f0, params, direction, span, rtol, atol, tmp, f1):
+def _initial_step(rhs, t0, y0, f0, params, direction, span, rtol, atol, cap, tmp, f1):
     """SciPy's ``select_initial_step`` (Hairer's heuristic) for an order-7 error estimate."""
-    d0 = _rms_scaled(y0, y0, rtol, atol)
-    d1 = _rms_scaled(f0, y0, rtol, atol)
+    d0 = _rms_scaled(y0, y0, rtol, atol, cap)
+    d1 = _rms_scaled(f0, y0, rtol, atol, cap)
     if d0 < 1e-5 or d1 < 1e-5:
         h0 = 1e-6
     else:
@@ -160,7 +161,7 @@ def _initial_step(rhs, t0, y0, f0, params, direction, span, rtol, atol, tmp, f1)
     rhs(t0 + h0 * direction, tmp, params, f1)
     for i in range(y0.shape[0]):
         tmp[i] = f1[i] - f0[i]
-    d2 = _rms_scaled(tmp, y0, rtol, atol) / h0
+    d2 = _rms_scaled(tmp, y0, rtol, atol, cap) / h0
     if d1 <= 1e-15 and d2 <= 1e-15:
         h1 = max(1e-6, h0 * 1e-3)
     else:
@@ -177,7 +178,7 @@ def _all_finite(a):
 
 
 @nb.njit(cache=True)
-def _integrate(rhs, t0, t1, y0, params, rtol, atol, max_steps, event_index, event_period, events, stats):
+def _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, event_index, event_period, events, stats):
     """Core loop.  Returns the final state; fills stats = (status, nfev, naccept, nreject).
 
     If ``event_index >= 0``, every upward crossing of ``y[event_index]`` through an integer
@@ -218,7 +219,7 @@ def _integrate(rhs, t0, t1, y0, params, rtol, atol, max_steps, event_index, even
         stats[3] = 0
         stats[4] = 0
         return y
-    h_abs = _initial_step(rhs, t0, y, f, params, direction, span, rtol, atol, tmp, f1)
+    h_abs = _initial_step(rhs, t0, y, f, params, direction, span, rtol, atol, cap, tmp, f1)
     nfev += 1
     while direction * (t - t1) < 0.0:
         if naccept + nreject >= max_steps:
@@ -243,7 +244,7 @@ def _integrate(rhs, t0, t1, y0, params, rtol, atol, max_steps, event_index, even
             h_abs = abs(h)
             _step(rhs, t, y, f, h, params, K, ynew, tmp)
             nfev += _NS
-            err = _error_norm(K, h, y, ynew, rtol, atol)
+            err = _error_norm(K, h, y, ynew, rtol, atol, cap)
             if not math.isfinite(err):
                 h_abs *= _MIN_FACTOR
                 rejected = True
@@ -336,47 +337,47 @@ def _locate(rhs, t, y, f, h, y_end_index, params, index, level, K2, yev, tmp):
 
 _SIG_SOLVE = types.float64[::1](
     _RHS, types.float64, types.float64, types.float64[::1], types.float64[::1],
-    types.float64, types.float64, types.int64, types.int64[::1],
+    types.float64, types.float64, types.float64[::1], types.int64, types.int64[::1],
 )
 
 
 @nb.njit(_SIG_SOLVE, cache=True)
-def _solve_one(rhs, t0, t1, y0, params, rtol, atol, max_steps, stats):
+def _solve_one(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, stats):
     events = np.empty((0, y0.shape[0] + 1))
-    return _integrate(rhs, t0, t1, y0, params, rtol, atol, max_steps, -1, 1.0, events, stats)
+    return _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, -1, 1.0, events, stats)
 
 
 @nb.njit(
     types.float64[:, ::1](
         _RHS, types.float64, types.float64, types.float64[:, ::1], types.float64[::1],
-        types.float64, types.float64, types.int64, types.int64[:, ::1],
+        types.float64, types.float64, types.float64[::1], types.int64, types.int64[:, ::1],
     ),
     cache=True,
     parallel=True,
 )
-def _solve_many(rhs, t0, t1, y0s, params, rtol, atol, max_steps, stats):
+def _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, stats):
     n = y0s.shape[0]
     out = np.empty_like(y0s)
     for i in nb.prange(n):
         events = np.empty((0, y0s.shape[1] + 1))
-        out[i] = _integrate(rhs, t0, t1, y0s[i], params, rtol, atol, max_steps, -1, 1.0, events, stats[i])
+        out[i] = _integrate(rhs, t0, t1, y0s[i], params, rtol, atol, cap, max_steps, -1, 1.0, events, stats[i])
     return out
 
 
 @nb.njit(
     types.float64[:, :, ::1](
         _RHS, types.float64, types.float64, types.float64[:, ::1], types.float64[::1],
-        types.float64, types.float64, types.int64, types.int64, types.float64, types.int64,
-        types.int64[:, ::1],
+        types.float64, types.float64, types.float64[::1], types.int64, types.int64, types.float64,
+        types.int64, types.int64[:, ::1],
     ),
     cache=True,
     parallel=True,
 )
-def _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, max_steps, index, period, max_events, stats):
+def _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, index, period, max_events, stats):
     n = y0s.shape[0]
     out = np.full((n, max_events, y0s.shape[1] + 1), np.nan)
     for i in nb.prange(n):
-        _integrate(rhs, t0, t1, y0s[i], params, rtol, atol, max_steps, index, period, out[i], stats[i])
+        _integrate(rhs, t0, t1, y0s[i], params, rtol, atol, cap, max_steps, index, period, out[i], stats[i])
     return out
 
 
@@ -387,7 +388,7 @@ def _check_rhs(rhs):
         raise ValueError(f"rhs has signature {rhs._sig}, expected {RHS_SIGNATURE}")
 
 
-def _prepare(rhs, y0s, params, t0, t1, rtol, atol, max_steps):
+def _prepare(rhs, y0s, params, t0, t1, rtol, atol, max_steps, scale_cap):
     from . import _validate as v
 
     _check_rhs(rhs)
@@ -402,10 +403,16 @@ def _prepare(rhs, y0s, params, t0, t1, rtol, atol, max_steps):
         y0s = y0s[None, :]
     if y0s.ndim != 2 or y0s.shape[0] < 1 or y0s.shape[1] < 1:
         raise ValueError(f"y0 must have shape (n, dim) with n >= 1, got {y0s.shape}")
-    return rhs, np.ascontiguousarray(y0s), params, t0, t1, rtol, atol, max_steps
+    if scale_cap is None:
+        cap = np.full(y0s.shape[1], np.inf)
+    else:
+        cap = np.asarray(scale_cap, dtype=np.float64).ravel()
+        if cap.shape != (y0s.shape[1],) or np.any(np.isnan(cap)) or np.any(cap <= 0):
+            raise ValueError(f"scale_cap must hold {y0s.shape[1]} positive numbers (inf for no cap)")
+    return rhs, np.ascontiguousarray(y0s), params, t0, t1, rtol, atol, max_steps, np.ascontiguousarray(cap)
 
 
-def solve(rhs, y0, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_000):
+def solve(rhs, y0, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_000, scale_cap=None):
     """Integrate one initial condition from ``t0`` to ``t1`` (either direction).
 
     Parameters
@@ -422,6 +429,10 @@ def solve(rhs, y0, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_
         Relative and absolute tolerances of the error control (0 < tol < 1).
     max_steps : int
         Cap on step attempts (accepted + rejected).
+    scale_cap : array_like, shape (dim,), optional
+        Cap on |y_i| in the error scale ``atol + rtol * min(max(|y_n|, |y_{n+1}|), cap_i)``.
+        Default: no cap (SciPy's scale).  A cap of π on an angle keeps its tolerance from
+        loosening as the angle winds (the tolerance of the wrapped angle).
 
     Returns
     -------
@@ -430,29 +441,31 @@ def solve(rhs, y0, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_
     stats : dict
         ``status`` (see module docstring), ``nfev``, ``naccept``, ``nreject``.
     """
-    rhs, y0s, params, t0, t1, rtol, atol, max_steps = _prepare(rhs, y0, params, t0, t1, rtol, atol, max_steps)
+    rhs, y0s, params, t0, t1, rtol, atol, max_steps, cap = _prepare(rhs, y0, params, t0, t1, rtol, atol,
+                                                                     max_steps, scale_cap)
     if y0s.shape[0] != 1:
         raise ValueError("y0 must be a single state; use solve_ensemble for many")
     stats = np.zeros(5, dtype=np.int64)
-    y = _solve_one(rhs, t0, t1, y0s[0], params, rtol, atol, max_steps, stats)
+    y = _solve_one(rhs, t0, t1, y0s[0], params, rtol, atol, cap, max_steps, stats)
     return y, dict(zip(STATS_FIELDS, (int(s) for s in stats[:4])))
 
 
-def solve_ensemble(rhs, y0s, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_000):
+def solve_ensemble(rhs, y0s, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_000, scale_cap=None):
     """Integrate many initial conditions in parallel (numba threads, one trajectory each).
 
     Same parameters as :func:`solve` with ``y0s`` of shape (n, dim).  Returns the final
     states, shape (n, dim), and an int64 array of shape (n, 4) whose columns are
     :data:`STATS_FIELDS` (status, nfev, naccept, nreject).
     """
-    rhs, y0s, params, t0, t1, rtol, atol, max_steps = _prepare(rhs, y0s, params, t0, t1, rtol, atol, max_steps)
+    rhs, y0s, params, t0, t1, rtol, atol, max_steps, cap = _prepare(rhs, y0s, params, t0, t1, rtol, atol,
+                                                                     max_steps, scale_cap)
     stats = np.zeros((y0s.shape[0], 5), dtype=np.int64)
-    out = _solve_many(rhs, t0, t1, y0s, params, rtol, atol, max_steps, stats)
+    out = _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, stats)
     return out, stats[:, :4].copy()
 
 
 def crossings(rhs, y0s, params, t1, *, index, period, max_crossings=10_000, rtol=1e-8, atol=1e-8,
-              max_steps=10_000_000):
+              max_steps=10_000_000, scale_cap=None):
     """Upward crossings of ``y[index]`` through integer multiples of ``period`` for t in (0, t1].
 
     Each crossing is located by Newton's method on the length of a DOP853 step taken from
@@ -467,7 +480,8 @@ def crossings(rhs, y0s, params, t1, *, index, period, max_crossings=10_000, rtol
     """
     from . import _validate as v
 
-    rhs, y0s, params, t0, t1, rtol, atol, max_steps = _prepare(rhs, y0s, params, 0.0, t1, rtol, atol, max_steps)
+    rhs, y0s, params, t0, t1, rtol, atol, max_steps, cap = _prepare(rhs, y0s, params, 0.0, t1, rtol, atol,
+                                                                     max_steps, scale_cap)
     if t1 <= 0.0:
         raise ValueError(f"t1 must be > 0 for crossings, got {t1!r}")
     index = int(index)
@@ -476,6 +490,7 @@ def crossings(rhs, y0s, params, t1, *, index, period, max_crossings=10_000, rtol
     period = v.positive_scalar("period", period)
     max_crossings = v.positive_int("max_crossings", max_crossings)
     stats = np.zeros((y0s.shape[0], 5), dtype=np.int64)
-    out = _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, max_steps, index, period, max_crossings, stats)
+    out = _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, index, period, max_crossings,
+                          stats)
     events = [out[i, : stats[i, 4]].copy() for i in range(y0s.shape[0])]
     return events, stats[:, :4].copy()

@@ -285,11 +285,15 @@ class DoublePendulum:
         angles = [(0.0, 0.0), (0.0, math.pi), (math.pi, 0.0), (math.pi, math.pi)]
         for name, (t1, t2), h in zip(names, angles, self.critical_energies()):
             state = np.array([t1, t2, 0.0, 0.0])
-            eig = np.linalg.eigvals(self.jacobian(state))
-            scale = max(1.0, float(np.max(np.abs(eig))))
-            n_real = int(np.sum(np.abs(eig.real) > 1e-9 * scale))
+            jac = self.jacobian(state)
+            # At p = 0 the Jacobian is [[0, B^-1], [-H_V, 0]]: its eigenvalues are ±sqrt(m) for the
+            # eigenvalues m of B^-1 (-H_V), which are real (B^-1 is positive definite, H_V symmetric).
+            m = np.linalg.eigvals(jac[:2, 2:] @ jac[2:, :2]).real
+            n_saddle = int(np.sum(m > 0.0))
+            root = np.sqrt(m.astype(complex))
+            eig = np.concatenate([-root, root])
             eig = eig[np.lexsort((eig.imag, eig.real))]
-            result.append(Equilibrium(name, state, h, eig, _STABILITY[n_real // 2]))
+            result.append(Equilibrium(name, state, h, eig, _STABILITY[n_saddle]))
         return result
 
     def check_energy(self, energy, name: str = "energy") -> float:

@@ -221,6 +221,8 @@ def poincare_section(pend, energy, theta1, p1, t_max, *, max_crossings=5000, rto
     crossing of :math:`\theta_2 \equiv 0 \pmod{2\pi}` with :math:`\theta_2' > 0`, located by
     Newton's method on the step length (:func:`ldpend.integrate.crossings`), so that each
     point is as accurate as the integration.  The initial point itself is not included.
+    The error scale of the angles is capped at π (``angles="wrapped"`` of
+    :mod:`ldpend.descriptors`).
 
     Returns
     -------
@@ -232,7 +234,8 @@ def poincare_section(pend, energy, theta1, p1, t_max, *, max_crossings=5000, rto
     states = np.atleast_2d(section_state(pend, energy, theta1, p1)).reshape(-1, 4)
     t_max = _validate.positive_scalar("t_max", t_max)
     events, stats = crossings(pendulum_rhs, states, pend.params, t_max, index=1, period=2.0 * math.pi,
-                              max_crossings=max_crossings, rtol=rtol, atol=atol)
+                              max_crossings=max_crossings, rtol=rtol, atol=atol,
+                              scale_cap=np.array([math.pi, math.pi, np.inf, np.inf]))
     frames = []
     for i, ev in enumerate(events):
         th1 = np.mod(ev[:, 1] + math.pi, 2.0 * math.pi) - math.pi

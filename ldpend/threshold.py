@@ -98,7 +98,7 @@ class ThresholdResult:
             return out
         with np.errstate(divide="ignore"):
             lv = np.log10(v)
-        chaotic = lv > self.log10_threshold
+        chaotic = (lv > self.log10_threshold) | (v == np.inf)
         out[:] = chaotic
         out[np.isnan(v)] = pd.NA
         return out

@@ -1,0 +1,136 @@
+"""The adaptive histogram threshold and the classification."""
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import ldpend as L
+from ldpend.threshold import single_peak_levels
+
+
+def _mixture(n_reg, n_cha, rng, reg=-5.0, cha=-1.0, width=0.3):
+    return np.concatenate([10 ** rng.normal(reg, width, n_reg), 10 ** rng.normal(cha, width, n_cha)])
+
+
+def test_two_peaks_threshold_between_them():
+    rng = np.random.default_rng(0)
+    v = _mixture(7000, 3000, rng)
+    th = L.histogram_threshold(v)
+    assert th.modality == 2
+    assert -4.0 < th.log10_threshold < -2.0
+    assert th.threshold == pytest.approx(10**th.log10_threshold)
+    assert th.counts.sum() == v.size and th.edges.size == th.counts.size + 1
+    flags = th.classify(v)
+    assert L.chaotic_fraction(flags) == pytest.approx(0.3, abs=0.005)
+    # the threshold sits on the lowest column between the two peaks
+    left, right = th.peaks
+    k = np.argmin(np.abs(th.centers - th.log10_threshold))
+    assert left < k < right and th.counts[k] == th.counts[left:right + 1].min()
+
+
+@settings(max_examples=30, deadline=None)
+@given(frac=st.floats(0.1, 0.9), seed=st.integers(0, 2**31), n=st.integers(500, 5000))
+def test_two_peak_fraction_property(frac, seed, n):
+    rng = np.random.default_rng(seed)
+    n_cha = int(round(frac * n))
+    v = _mixture(n - n_cha, n_cha, rng)
+    th = L.histogram_threshold(v)
+    assert th.modality == 2
+    assert L.chaotic_fraction(th.classify(v)) == pytest.approx(n_cha / n, abs=0.01)
+
+
+def test_single_peak_is_regular_or_chaotic_by_level():
+    rng = np.random.default_rng(1)
+    low = 10 ** rng.normal(-5, 0.3, 2000)
+    high = 10 ** rng.normal(-1, 0.3, 2000)
+    for values, expected in ((low, 0.0), (high, 1.0)):
+        th = L.histogram_threshold(values, single_peak_level=-2.0)
+        assert th.modality == 1
+        assert th.single_peak == ("regular" if expected == 0.0 else "chaotic")
+        assert L.chaotic_fraction(th.classify(values)) == expected
+    # without a level a lone peak is regular
+    th = L.histogram_threshold(high)
+    assert th.single_peak == "regular" and th.threshold == math.inf
+
+
+def test_special_values():
+    rng = np.random.default_rng(2)
+    finite = 10 ** rng.normal(-5, 0.3, 500)
+    v = np.concatenate([[np.nan, 0.0, np.inf, np.nan], finite])
+    th = L.histogram_threshold(v, single_peak_level=-2.0)
+    assert th.n_invalid == 2 and th.n_used == 500 and th.modality == 1
+    flags = th.classify(v)
+    assert flags[:4].isna().tolist() == [True, False, False, True]
+    assert not flags[1] and flags[2]  # zero is regular, +inf chaotic, whatever the threshold
+    assert L.chaotic_fraction(flags) == pytest.approx(1 / 502)
+
+
+def test_constant_empty_and_bad_input():
+    th = L.histogram_threshold(np.full(100, 3e-4))
+    assert th.modality == 1 and th.counts.tolist() == [100]
+    th = L.histogram_threshold([np.nan, np.nan])
+    assert th.modality == 0 and math.isnan(th.threshold)
+    assert th.classify([1.0, 2.0]).isna().all()
+    assert math.isnan(L.chaotic_fraction(th.classify([1.0])))
+    th = L.histogram_threshold([])
+    assert th.modality == 0
+    with pytest.raises(ValueError, match="values"):
+        L.histogram_threshold([-1.0, 1.0])
+    with pytest.raises(ValueError, match="bins"):
+        L.histogram_threshold([1.0, 2.0], bins=0)
+    with pytest.raises(ValueError, match="min_prominence"):
+        L.histogram_threshold([1.0, 2.0], min_prominence=1.5)
+
+
+def _table(rng, n_reg=600, n_cha=400, spacing=1e-4):
+    d = _mixture(n_reg, n_cha, rng)
+    ld = np.full(d.size, 5000.0)
+    df = pd.DataFrame({"theta1": rng.uniform(0, 3, d.size), "p1": rng.uniform(-1, 1, d.size), "LD": ld,
+                       "D": d, "R": d * 0.5, "C": d * ld / spacing, "S": d * ld / spacing**2,
+                       "status": np.zeros(d.size, dtype=int)})
+    df.attrs["spacing"] = spacing
+    return df
+
+
+def test_classify_table():
+    rng = np.random.default_rng(5)
+    df = _table(rng)
+    df.loc[0, "status"] = 1  # a failed integration stays unclassified
+    res = L.classify(df)
+    for name in L.INDICATORS:
+        col = res.table[f"chaotic_{name}"]
+        assert col.isna().sum() == 1
+        assert res.fractions[name] == pytest.approx(400 / 999, abs=0.01)
+        assert res.thresholds[name].modality == 2
+    summary = res.summary()
+    assert list(summary.index) == list(L.INDICATORS)
+    assert "chaotic_D" not in df.columns  # input untouched
+
+
+def test_single_peak_levels_are_scale_free():
+    rng = np.random.default_rng(6)
+    df = _table(rng, n_reg=0, n_cha=500)  # all chaotic, delta ~ 1e-1
+    res = L.classify(df)
+    assert all(res.fractions[x] == 1.0 for x in L.INDICATORS)
+    df = _table(rng, n_reg=500, n_cha=0)  # all regular, delta ~ 1e-5
+    res = L.classify(df)
+    assert all(res.fractions[x] == 0.0 for x in L.INDICATORS)
+    lv = single_peak_levels(df, delta=1e-2)
+    assert lv["D"] == pytest.approx(-2.0)
+    assert lv["S"] == pytest.approx(math.log10(1e-2 * 5000.0 / 1e-8))
+
+
+def test_classify_bad_input():
+    rng = np.random.default_rng(7)
+    with pytest.raises(ValueError, match="table"):
+        L.classify([1, 2, 3])
+    with pytest.raises(ValueError, match="indicators"):
+        L.classify(_table(rng), indicators=("X",))
+    df = _table(rng)
+    df.attrs.clear()
+    with pytest.raises(ValueError, match="spacing"):
+        L.classify(df)
