@@ -291,7 +291,7 @@ class DoublePendulum:
             m = np.linalg.eigvals(jac[:2, 2:] @ jac[2:, :2]).real
             n_saddle = int(np.sum(m > 0.0))
             root = np.sqrt(m.astype(complex))
-            eig = np.concatenate([-root, root])
+            eig = np.concatenate([-root, root]) + 0.0  # + 0.0 turns -0.0 parts into 0.0
             eig = eig[np.lexsort((eig.imag, eig.real))]
             result.append(Equilibrium(name, state, h, eig, _STABILITY[n_saddle]))
         return result

@@ -1,0 +1,277 @@
+"""The ``ldpend`` command line.
+
+``ldpend indicators``  LD and D, R, C, S for an ensemble of points of Σ(H0), classified by the
+                       ensemble's own histogram thresholds, written to CSV as it goes (resumable).
+``ldpend info``        critical energies and equilibria of a pendulum.
+``ldpend poincare``    Poincaré section crossings of orbits started at given points.
+
+Run ``ldpend COMMAND --help`` for the options of each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["main"]
+
+_RESULT_COLUMNS = ["theta1", "p1", "LD", "D", "R", "C", "S", "n_dirs", "energy_drift", "status", "nfev"]
+# The partial file ends every row with a marker column: a row torn by a crash lacks it and is dropped.
+_PARTIAL_COLUMNS = _RESULT_COLUMNS + ["complete"]
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Show defaults, except where there is none."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if action.default not in (None, False, argparse.SUPPRESS) and "%(default)" not in text:
+            text += " (default: %(default)s)"
+        return text
+
+
+def _float(name):
+    def parse(text):
+        try:
+            return float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+    return parse
+
+
+def _add_model(p):
+    p.add_argument("--alpha", type=_float("alpha"), required=True, help="length ratio α = l1/l2 > 0")
+    p.add_argument("--sigma", type=_float("sigma"), required=True, help="mass ratio σ = m1/m2 > 0")
+
+
+def _parser():
+    parser = argparse.ArgumentParser(
+        prog="ldpend",
+        description="Chaos and regularity in the double pendulum with Lagrangian descriptors "
+                    "(Jiménez López & García-Garrido, arXiv:2403.07000).",
+        epilog="Example: ldpend indicators --alpha 1 --sigma 1 --energy 20 --n 200 --seed 1 --out h20.csv",
+        formatter_class=_Formatter,
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"ldpend {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    ind = sub.add_parser(
+        "indicators", formatter_class=_Formatter,
+        help="LD and chaos indicators D, R, C, S for points of the Poincaré section",
+        description="Compute the forward LD and the indicators D, R, C, S (paper, eq. chaos_inds) for "
+                    "points of the section Σ(H0) (θ2 = 0, θ2' > 0), classify each point by each "
+                    "indicator with the ensemble's own histogram threshold, and write one CSV row per "
+                    "point: theta1, p1, LD, D, R, C, S, chaotic_D, chaotic_R, chaotic_C, chaotic_S, "
+                    "n_dirs, energy_drift, status, nfev. Rows are appended to OUT.partial.csv as they are "
+                    "computed; rerunning the same command resumes from there. A summary of the chaotic "
+                    "fraction per indicator is printed at the end.",
+    )
+    _add_model(ind)
+    ind.add_argument("--energy", type=_float("energy"), required=True, help="energy H0 of the section (> H1)")
+    src = ind.add_mutually_exclusive_group(required=True)
+    src.add_argument("--n", type=int, help="number of random points, uniform over Σ(H0) with θ1 in [0, π]")
+    src.add_argument("--points", type=Path, help="CSV file with columns theta1, p1")
+    ind.add_argument("--seed", type=int, default=None, help="seed of the random points (required with --n)")
+    ind.add_argument("--tau", type=_float("tau"), default=700.0, help="integration time τ")
+    ind.add_argument("--rtol", type=_float("rtol"), default=1e-8, help="relative tolerance of DOP853")
+    ind.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
+    ind.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance σ_i")
+    ind.add_argument("--p", type=_float("p"), default=0.5, help="exponent of the LD p-norm, 0 < p <= 1")
+    ind.add_argument("--angles", choices=["wrapped", "raw"], default="wrapped",
+                     help="error scale of the angles (wrapped: |θ| capped at π; raw: as SciPy)")
+    ind.add_argument("--chunk", type=int, default=None, help="points per batch written to the partial file")
+    ind.add_argument("--out", type=Path, required=True, help="output CSV file")
+    ind.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
+
+    info = sub.add_parser("info", formatter_class=_Formatter, help="critical energies and equilibria",
+                          description="Print β, μ, the critical energies H1..H4 and the equilibria with "
+                                      "their Jacobian eigenvalues and stability types (paper, section 2).")
+    _add_model(info)
+
+    ps = sub.add_parser("poincare", formatter_class=_Formatter, help="Poincaré section crossings of orbits",
+                        description="Integrate orbits started at points of Σ(H0) and write every crossing of "
+                                    "θ2 = 0 mod 2π with θ2' > 0 (located accurately) as CSV rows "
+                                    "orbit, t, theta1, p1, p2, energy_error.")
+    _add_model(ps)
+    ps.add_argument("--energy", type=_float("energy"), required=True, help="energy H0 (> H1)")
+    ps.add_argument("--points", type=Path, required=True, help="CSV file with columns theta1, p1")
+    ps.add_argument("--t-max", type=_float("t-max"), default=1000.0, help="integration time per orbit")
+    ps.add_argument("--rtol", type=_float("rtol"), default=1e-10, help="relative (= absolute) tolerance")
+    ps.add_argument("--out", type=Path, required=True, help="output CSV file")
+    return parser
+
+
+def _read_points(path: Path):
+    if not path.is_file():
+        raise ValueError(f"--points: no such file {str(path)!r}")
+    df = pd.read_csv(path)
+    missing = {"theta1", "p1"} - set(df.columns)
+    if missing:
+        raise ValueError(f"--points: {str(path)!r} lacks column(s) {sorted(missing)} (needs theta1, p1)")
+    if len(df) == 0:
+        raise ValueError(f"--points: {str(path)!r} holds no rows")
+    return df["theta1"].to_numpy(float), df["p1"].to_numpy(float)
+
+
+def _typed(df: pd.DataFrame) -> pd.DataFrame:
+    """Integer columns back to int64 (a torn row read as NaN makes pandas widen them to float)."""
+    df = df.copy()
+    for col in ("n_dirs", "status", "nfev", "complete"):
+        if col in df.columns:
+            df[col] = df[col].astype(np.int64)
+    return df
+
+
+def _atomic_write_csv(df: pd.DataFrame, path: Path):
+    tmp = path.with_name(path.name + ".tmp")
+    df.to_csv(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def _cmd_indicators(args):
+    from tqdm.auto import tqdm
+
+    import ldpend as L
+    from ldpend import _validate
+
+    pend = L.DoublePendulum(args.alpha, args.sigma)
+    energy = pend.check_energy(args.energy)
+    atol = args.rtol if args.atol is None else args.atol
+    # check every setting before anything is computed or written
+    _validate.positive_scalar("tau", args.tau)
+    _validate.tolerance("rtol", args.rtol)
+    _validate.tolerance("atol", atol)
+    _validate.positive_scalar("spacing", args.spacing)
+    _validate.ld_exponent(args.p)
+    if args.chunk is not None:
+        _validate.positive_int("chunk", args.chunk)
+    if args.n is not None:
+        if args.seed is None:
+            raise ValueError("--seed is required with --n (so that the points can be reproduced)")
+        pts = L.sample_section(pend, energy, args.n, args.seed)
+        theta1, p1 = pts[:, 0], pts[:, 1]
+    else:
+        theta1, p1 = _read_points(args.points)
+        L.section_state(pend, energy, theta1, p1)  # every point must be on the section: fail before work
+    settings = {"alpha": pend.alpha, "sigma": pend.sigma, "energy": energy, "tau": args.tau, "rtol": args.rtol,
+                "atol": atol, "spacing": args.spacing, "p": args.p, "angles": args.angles, "mode": "paper",
+                "n_points": int(theta1.size), "ldpend": L.__version__}
+    out = args.out
+    if out.parent and not out.parent.exists():
+        raise ValueError(f"--out: directory {str(out.parent)!r} does not exist")
+    partial = out.with_name(out.name + ".partial.csv")
+    meta = out.with_name(out.name + ".partial.json")
+    done = pd.DataFrame(columns=_PARTIAL_COLUMNS)
+    if partial.exists():
+        old = json.loads(meta.read_text()) if meta.exists() else None
+        if old != settings:
+            raise ValueError(f"{str(partial)!r} was written with other settings ({old}); remove it or use another --out")
+        try:
+            done = pd.read_csv(partial)
+        except (pd.errors.EmptyDataError, pd.errors.ParserError):
+            done = pd.DataFrame(columns=_PARTIAL_COLUMNS)
+        # keep only complete rows that match the requested points in order (a torn last line is dropped)
+        if list(done.columns) != _PARTIAL_COLUMNS:
+            raise ValueError(f"{str(partial)!r} is not an ldpend partial file; remove it or use another --out")
+        done = _typed(done[done["complete"] == 1])
+        k = len(done)
+        if k > theta1.size or not (np.allclose(done["theta1"], theta1[:k], rtol=0, atol=1e-12)
+                                   and np.allclose(done["p1"], p1[:k], rtol=0, atol=1e-12)):
+            raise ValueError(f"{str(partial)!r} does not match the requested points; remove it or use another --out")
+        _atomic_write_csv(done, partial)
+        if k:
+            print(f"resuming: {k} of {theta1.size} points already in {partial}", file=sys.stderr)
+    else:
+        meta.write_text(json.dumps(settings))
+        _atomic_write_csv(done, partial)
+    import numba
+
+    chunk = args.chunk or max(8, 16 * numba.get_num_threads())
+    start = len(done)
+    bar = tqdm(total=theta1.size, initial=start, desc=f"H0={energy:g}", unit="pt", disable=args.no_progress,
+               file=sys.stderr)
+    for i in range(start, theta1.size, chunk):
+        sl = slice(i, min(theta1.size, i + chunk))
+        df = L.chaos_indicators(pend, energy, theta1[sl], p1[sl], tau=args.tau, spacing=args.spacing,
+                                rtol=args.rtol, atol=atol, p=args.p, angles=args.angles)
+        df = df[_RESULT_COLUMNS].assign(complete=1)
+        with open(partial, "a") as fh:
+            df.to_csv(fh, header=False, index=False, float_format="%.17g")
+            fh.flush()
+            os.fsync(fh.fileno())
+        bar.update(len(df))
+    bar.close()
+    table = _typed(pd.read_csv(partial))[_RESULT_COLUMNS]
+    table.attrs.update(settings)
+    res = L.classify(table, spacing=args.spacing)
+    cols = ["theta1", "p1", "LD", "D", "R", "C", "S"] + [f"chaotic_{x}" for x in L.INDICATORS] + \
+           ["n_dirs", "energy_drift", "status", "nfev"]
+    _atomic_write_csv(res.table[cols], out)
+    partial.unlink()
+    meta.unlink()
+    n_failed = int((table["status"] != 0).sum())
+    print(f"wrote {len(table)} points to {out}" + (f" ({n_failed} failed integrations, unclassified)" if n_failed else ""))
+    summary = res.summary()
+    print(f"chaotic fraction at alpha={pend.alpha:g}, sigma={pend.sigma:g}, H0={energy:g} "
+          f"(tau={args.tau:g}, rtol={args.rtol:g}, spacing={args.spacing:g}):")
+    for name, row in summary.iterrows():
+        how = {2: "two peaks", 1: f"one peak, {row['single_peak']}", 0: "nothing to classify"}[int(row["modality"])]
+        print(f"  {name}: {row['chaotic_fraction']:.4f}   threshold log10 = {row['log10_threshold']:.3f} ({how})")
+    return 0
+
+
+def _cmd_info(args):
+    import ldpend as L
+
+    pend = L.DoublePendulum(args.alpha, args.sigma)
+    print(f"alpha = {pend.alpha:g}, sigma = {pend.sigma:g}, beta = {pend.beta:g}, mu = {pend.mu:g}")
+    for eq in pend.equilibria():
+        eig = ", ".join(f"{z.real:+.4g}{z.imag:+.4g}j" for z in eq.eigenvalues)
+        print(f"  {eq.name}  (theta1, theta2) = ({eq.state[0]:.4f}, {eq.state[1]:.4f})  "
+              f"H = {eq.energy:+.6g}  {eq.stability}  eigenvalues {eig}")
+    order = "H1 < H2 < H3 < H4" if pend.alpha * (1 + pend.sigma) > 1 else (
+        "H1 < H3 < H2 < H4" if pend.alpha * (1 + pend.sigma) < 1 else "H1 < H2 = H3 < H4")
+    print(f"  alpha (1 + sigma) = {pend.alpha * (1 + pend.sigma):g}: {order}")
+    return 0
+
+
+def _cmd_poincare(args):
+    import ldpend as L
+
+    pend = L.DoublePendulum(args.alpha, args.sigma)
+    theta1, p1 = _read_points(args.points)
+    df = L.poincare_section(pend, args.energy, theta1, p1, args.t_max, rtol=args.rtol, atol=args.rtol)
+    _atomic_write_csv(df, args.out)
+    print(f"wrote {len(df)} crossings of {theta1.size} orbits to {args.out}")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``ldpend`` command."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    handler = {"indicators": _cmd_indicators, "info": _cmd_info, "poincare": _cmd_poincare}[args.command]
+    try:
+        return handler(args)
+    except ValueError as exc:
+        print(f"ldpend {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; rerun the same command to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""The command line: help, errors that name the parameter, output, and resume after a kill."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+from ldpend.cli import main
+
+EXE = [sys.executable, "-m", "ldpend.cli"]
+COMMON = ["--alpha", "1", "--sigma", "1", "--energy", "20"]
+
+
+def test_help(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    assert exc.value.code == 0
+    out = capsys.readouterr().out
+    assert "indicators" in out and "arXiv:2403.07000" in out
+    for cmd in ("indicators", "info", "poincare"):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        out = capsys.readouterr().out
+        assert "--alpha" in out and "--sigma" in out
+    assert main([]) == 0
+
+
+def test_info(capsys):
+    assert main(["info", "--alpha", "1", "--sigma", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "saddle×saddle" in out and "H = -3" in out
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["info", "--alpha", "-1", "--sigma", "1"], "alpha must be > 0"),
+    (["info", "--alpha", "1", "--sigma", "0"], "sigma must be > 0"),
+    (["indicators", "--alpha", "1", "--sigma", "1", "--energy", "-4", "--n", "5", "--seed", "1", "--out", "x.csv"],
+     "not above the minimum of the potential H1"),
+    (["indicators", *COMMON, "--n", "5", "--out", "x.csv"], "--seed is required"),
+    (["indicators", *COMMON, "--n", "0", "--seed", "1", "--out", "x.csv"], "n must be an integer >= 1"),
+    (["indicators", *COMMON, "--n", "5", "--seed", "1", "--tau", "-1", "--out", "x.csv"], "tau must be > 0"),
+    (["indicators", *COMMON, "--points", "missing.csv", "--out", "x.csv"], "no such file"),
+])
+def test_bad_input_is_a_clear_error(argv, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert needle in capsys.readouterr().err
+    assert not list(tmp_path.glob("x.csv*"))  # nothing written
+
+
+def test_points_file_errors(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("theta,p\n0.1,0.2\n")
+    assert main(["indicators", *COMMON, "--points", str(bad), "--out", str(tmp_path / "o.csv")]) == 2
+    assert "lacks column" in capsys.readouterr().err
+    off = tmp_path / "off.csv"
+    off.write_text("theta1,p1\n0.1,0.2\n0.1,100\n")
+    assert main(["indicators", *COMMON, "--points", str(off), "--out", str(tmp_path / "o.csv")]) == 2
+    assert "off the section" in capsys.readouterr().err
+
+
+def _run_args(out, extra=()):
+    return ["indicators", *COMMON, "--n", "12", "--seed", "3", "--tau", "60", "--chunk", "2", "--no-progress",
+            "--out", str(out), *extra]
+
+
+def test_indicators_output_and_resume_after_sigkill(tmp_path):
+    ref = tmp_path / "ref.csv"
+    assert main(_run_args(ref)) == 0
+    table = pd.read_csv(ref)
+    assert list(table.columns[:11]) == ["theta1", "p1", "LD", "D", "R", "C", "S",
+                                        "chaotic_D", "chaotic_R", "chaotic_C", "chaotic_S"]
+    assert len(table) == 12 and (table["status"] == 0).all()
+
+    out = tmp_path / "run.csv"
+    partial = tmp_path / "run.csv.partial.csv"
+    proc = subprocess.Popen(EXE + _run_args(out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if partial.exists() and len(partial.read_text().splitlines()) >= 3:  # header + 2 rows
+            break
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert partial.exists() and not out.exists()
+    with open(partial, "a") as fh:  # a row torn mid-write by the crash
+        fh.write("0.123,4.5,67")
+    assert main(_run_args(out)) == 0
+    assert not partial.exists()
+    pd.testing.assert_frame_equal(pd.read_csv(out), table)
+
+
+def test_resume_refuses_other_settings(tmp_path, capsys):
+    out = tmp_path / "run.csv"
+    partial = tmp_path / "run.csv.partial.csv"
+    meta = tmp_path / "run.csv.partial.json"
+    partial.write_text("theta1\n")
+    meta.write_text('{"alpha": 2.0}')
+    assert main(_run_args(out)) == 2
+    assert "other settings" in capsys.readouterr().err
+    assert partial.read_text() == "theta1\n"  # nothing lost or overwritten
+
+
+def test_poincare_command(tmp_path):
+    pts = tmp_path / "pts.csv"
+    pts.write_text("theta1,p1\n0.12,0.55\n")
+    out = tmp_path / "ps.csv"
+    assert main(["poincare", *COMMON, "--points", str(pts), "--t-max", "50", "--out", str(out)]) == 0
+    df = pd.read_csv(out)
+    assert len(df) > 10 and df["energy_error"].abs().max() < 1e-7
