@@ -3,7 +3,7 @@ title: "ldpend: chaos and regularity in the double pendulum with Lagrangian desc
 author: ldpend developers
 copyright: "2026"
 only_build_toc_files: true
-exclude_patterns: [".venv/*", "_build/*", "tests/*", "ldpend/*", "data/*", "benchmarks/*", "**/.ipynb_checkpoints"]
+exclude_patterns: [".venv/*", "_build/*", "tests/*", "ldpend/*", "data/*", "benchmarks/*", ".pytest_cache/*", ".hypothesis/*", ".ci/*", "README.md", "**/.ipynb_checkpoints"]
 
 execute:
   execute_notebooks: cache

@@ -93,48 +93,74 @@ class IntegrationError(RuntimeError):
 
 
 @nb.njit(cache=True)
-def _step(rhs, t, y, f0, h, params, K, ynew, tmp):
-    """One DOP853 step of size h from (t, y) with f0 = f(t, y).
+def _step(rhs, t, y, h, params, k, ynew, tmp):
+    """One DOP853 step of size h from (t, y), the stage sums written out from the coefficient tables.
 
-    Fills the 13 stage derivatives in K (K[12] = f(t+h, ynew), the FSAL stage) and ynew.
-    """
+    ``k`` is a tuple of 13 arrays: on entry k[0] = f(t, y); on return k[1..11] hold the stages and
+    k[12] = f(t + h, ynew) (the FSAL stage); ynew holds the new state.  Separate arrays rather than
+    rows of one 2-D array: a row view costs a reference-count update on every right-hand-side call.
+    ``tests/test_integrate.py`` checks the step against SciPy's ``rk_step``."""
     n = y.shape[0]
     for i in range(n):
-        K[0, i] = f0[i]
-    for s in range(1, _NS):
-        for i in range(n):
-            acc = 0.0
-            for j in range(s):
-                acc += _A[s, j] * K[j, i]
-            tmp[i] = y[i] + h * acc
-        rhs(t + _C[s] * h, tmp, params, K[s])
+        tmp[i] = y[i] + h * (0.05260015195876773 * k[0][i])
+    rhs(t + 0.05260015195876773 * h, tmp, params, k[1])
     for i in range(n):
-        acc = 0.0
-        for j in range(_NS):
-            acc += _B[j] * K[j, i]
-        ynew[i] = y[i] + h * acc
-    rhs(t + h, ynew, params, K[_NS])
+        tmp[i] = y[i] + h * (0.0197250569845379 * k[0][i] + 0.0591751709536137 * k[1][i])
+    rhs(t + 0.0789002279381516 * h, tmp, params, k[2])
+    for i in range(n):
+        tmp[i] = y[i] + h * (0.02958758547680685 * k[0][i] + 0.08876275643042054 * k[2][i])
+    rhs(t + 0.1183503419072274 * h, tmp, params, k[3])
+    for i in range(n):
+        tmp[i] = y[i] + h * (0.2413651341592667 * k[0][i] + -0.8845494793282861 * k[2][i] + 0.924834003261792 * k[3][i])
+    rhs(t + 0.2816496580927726 * h, tmp, params, k[4])
+    for i in range(n):
+        tmp[i] = y[i] + h * (0.037037037037037035 * k[0][i] + 0.17082860872947386 * k[3][i] + 0.12546768756682242 * k[4][i])
+    rhs(t + 0.3333333333333333 * h, tmp, params, k[5])
+    for i in range(n):
+        tmp[i] = y[i] + h * (0.037109375 * k[0][i] + 0.17025221101954405 * k[3][i] + 0.06021653898045596 * k[4][i] + -0.017578125 * k[5][i])
+    rhs(t + 0.25 * h, tmp, params, k[6])
+    for i in range(n):
+        tmp[i] = y[i] + h * (0.03709200011850479 * k[0][i] + 0.17038392571223998 * k[3][i] + 0.10726203044637328 * k[4][i] + -0.015319437748624402 * k[5][i] + 0.008273789163814023 * k[6][i])
+    rhs(t + 0.3076923076923077 * h, tmp, params, k[7])
+    for i in range(n):
+        tmp[i] = y[i] + h * (0.6241109587160757 * k[0][i] + -3.3608926294469414 * k[3][i] + -0.868219346841726 * k[4][i] + 27.59209969944671 * k[5][i] + 20.154067550477894 * k[6][i] + -43.48988418106996 * k[7][i])
+    rhs(t + 0.6512820512820513 * h, tmp, params, k[8])
+    for i in range(n):
+        tmp[i] = y[i] + h * (0.47766253643826434 * k[0][i] + -2.4881146199716677 * k[3][i] + -0.590290826836843 * k[4][i] + 21.230051448181193 * k[5][i] + 15.279233632882423 * k[6][i] + -33.28821096898486 * k[7][i] + -0.020331201708508627 * k[8][i])
+    rhs(t + 0.6 * h, tmp, params, k[9])
+    for i in range(n):
+        tmp[i] = y[i] + h * (-0.9371424300859873 * k[0][i] + 5.186372428844064 * k[3][i] + 1.0914373489967295 * k[4][i] + -8.149787010746927 * k[5][i] + -18.52006565999696 * k[6][i] + 22.739487099350505 * k[7][i] + 2.4936055526796523 * k[8][i] + -3.0467644718982196 * k[9][i])
+    rhs(t + 0.8571428571428571 * h, tmp, params, k[10])
+    for i in range(n):
+        tmp[i] = y[i] + h * (2.273310147516538 * k[0][i] + -10.53449546673725 * k[3][i] + -2.0008720582248625 * k[4][i] + -17.9589318631188 * k[5][i] + 27.94888452941996 * k[6][i] + -2.8589982771350235 * k[7][i] + -8.87285693353063 * k[8][i] + 12.360567175794303 * k[9][i] + 0.6433927460157636 * k[10][i])
+    rhs(t + 1.0 * h, tmp, params, k[11])
+    for i in range(n):
+        ynew[i] = y[i] + h * (0.054293734116568765 * k[0][i] + 4.450312892752409 * k[5][i] + 1.8915178993145003 * k[6][i] + -5.801203960010585 * k[7][i] + 0.3111643669578199 * k[8][i] + -0.1521609496625161 * k[9][i] + 0.20136540080403034 * k[10][i] + 0.04471061572777259 * k[11][i])
+    rhs(t + h, ynew, params, k[12])
 
 
 @nb.njit(cache=True)
-def _error_norm(K, h, y, ynew, rtol, atol, cap):
+def _error_norm(k, h, y, ynew, rtol, atol, cap):
+    """Hairer's combined 5th/3rd-order error estimate, as SciPy's DOP853 ``_estimate_error_norm``."""
     n = y.shape[0]
     e5 = 0.0
     e3 = 0.0
     for i in range(n):
         sc = atol + rtol * min(max(abs(y[i]), abs(ynew[i])), cap[i])
-        a5 = 0.0
-        a3 = 0.0
-        for j in range(_NS + 1):
-            a5 += _E5[j] * K[j, i]
-            a3 += _E3[j] * K[j, i]
-        a5 /= sc
-        a3 /= sc
+        a5 = (0.01312004499419488 * k[0][i] + -1.2251564463762044 * k[5][i] + -0.4957589496572502 * k[6][i] + 1.6643771824549864 * k[7][i] + -0.35032884874997366 * k[8][i] + 0.3341791187130175 * k[9][i] + 0.08192320648511571 * k[10][i] + -0.022355307863886294 * k[11][i]) / sc
+        a3 = (-0.18980075407240762 * k[0][i] + 4.450312892752409 * k[5][i] + 1.8915178993145003 * k[6][i] + -5.801203960010585 * k[7][i] + -0.4226823213237919 * k[8][i] + -0.1521609496625161 * k[9][i] + 0.20136540080403034 * k[10][i] + 0.02265179219836082 * k[11][i]) / sc
         e5 += a5 * a5
         e3 += a3 * a3
     if e5 == 0.0 and e3 == 0.0:
         return 0.0
     return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+
+
+@nb.njit(cache=True)
+def _stages(f, n):
+    """The 13 stage arrays of a step, the first being f itself."""
+    return (f, np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+            np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
 
 
 @nb.njit(cache=True)
@@ -192,8 +218,8 @@ def _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, event_index,
     f = np.empty(n)
     tmp = np.empty(n)
     f1 = np.empty(n)
-    K = np.empty((_NS + 1, n))
-    K2 = np.empty((_NS + 1, n))
+    ks = _stages(f, n)
+    ks2 = _stages(f, n)  # for locating events: the same first stage f(t, y)
     yev = np.empty(n)
     nfev = 0
     naccept = 0
@@ -242,9 +268,9 @@ def _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, event_index,
                 t_new = t1
             h = t_new - t
             h_abs = abs(h)
-            _step(rhs, t, y, f, h, params, K, ynew, tmp)
+            _step(rhs, t, y, h, params, ks, ynew, tmp)
             nfev += _NS
-            err = _error_norm(K, h, y, ynew, rtol, atol, cap)
+            err = _error_norm(ks, h, y, ynew, rtol, atol, cap)
             if not math.isfinite(err):
                 h_abs *= _MIN_FACTOR
                 rejected = True
@@ -271,9 +297,9 @@ def _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, event_index,
             k = k_old + 1.0
             while k <= k_new and nevents < events.shape[0]:
                 level = k * event_period
-                h_star, used = _locate(rhs, t, y, f, h, ynew[event_index], params, event_index, level, K2, yev, tmp)
+                h_star, used = _locate(rhs, t, y, h, ynew[event_index], params, event_index, level, ks2, yev, tmp)
                 nfev += used
-                if K2[_NS, event_index] > 0.0:
+                if ks2[_NS][event_index] > 0.0:
                     events[nevents, 0] = t + h_star
                     for i in range(n):
                         events[nevents, 1 + i] = yev[i]
@@ -282,7 +308,7 @@ def _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, event_index,
         t = t_new
         for i in range(n):
             y[i] = ynew[i]
-            f[i] = K[_NS, i]
+            f[i] = ks[_NS][i]  # FSAL: f is k[0], the first stage of the next step
         if not _all_finite(y) or not _all_finite(f):
             status = NOT_FINITE
             break
@@ -295,14 +321,14 @@ def _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, event_index,
 
 
 @nb.njit(cache=True)
-def _locate(rhs, t, y, f, h, y_end_index, params, index, level, K2, yev, tmp):
+def _locate(rhs, t, y, h, y_end_index, params, index, level, k2, yev, tmp):
     """Find h* in (0, h] with y(t + h*)[index] = level, y(t + h*) from one fresh DOP853 step.
 
     Newton's method on the step length, d y[index] / d h* = f_index at the stepped point
     (the FSAL stage of that step), safeguarded by bisection on the bracket [0, h].  The
     located point is as accurate as a full DOP853 step from (t, y), not the nearest step.
-    Returns (h*, number of right-hand-side evaluations); yev holds the state, K2[12] its
-    derivative.
+    Returns (h*, number of right-hand-side evaluations); yev holds the state, k2[12] its
+    derivative (k2[0] must hold f(t, y)).
     """
     lo = 0.0
     hi = h
@@ -313,7 +339,7 @@ def _locate(rhs, t, y, f, h, y_end_index, params, index, level, K2, yev, tmp):
     used = 0
     tol = 4e-16 * max(1.0, abs(level))
     for _ in range(30):
-        _step(rhs, t, y, f, hs, params, K2, yev, tmp)
+        _step(rhs, t, y, hs, params, k2, yev, tmp)
         used += _NS
         g = yev[index] - level
         if abs(g) <= tol:
@@ -322,13 +348,13 @@ def _locate(rhs, t, y, f, h, y_end_index, params, index, level, K2, yev, tmp):
             lo = hs
         else:
             hi = hs
-        dg = K2[_NS, index]
+        dg = k2[_NS][index]
         hn = hs - g / dg if dg != 0.0 else 0.5 * (lo + hi)
         if not (lo < hn < hi):
             hn = 0.5 * (lo + hi)
         if abs(hn - hs) <= 1e-15 * abs(h):
             hs = hn
-            _step(rhs, t, y, f, hs, params, K2, yev, tmp)
+            _step(rhs, t, y, hs, params, k2, yev, tmp)
             used += _NS
             break
         hs = hn
@@ -379,6 +405,17 @@ def _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, index,
     for i in nb.prange(n):
         _integrate(rhs, t0, t1, y0s[i], params, rtol, atol, cap, max_steps, index, period, out[i], stats[i])
     return out
+
+
+class _dynamic_schedule:
+    """Hand prange iterations out one at a time: trajectories differ in cost by 10x or more,
+    and numba's default static split leaves threads idle (1.3x instead of ~2x on 2 cores)."""
+
+    def __enter__(self):
+        self._old = nb.set_parallel_chunksize(1)
+
+    def __exit__(self, *exc):
+        nb.set_parallel_chunksize(self._old)
 
 
 def _check_rhs(rhs):
@@ -460,7 +497,8 @@ def solve_ensemble(rhs, y0s, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_st
     rhs, y0s, params, t0, t1, rtol, atol, max_steps, cap = _prepare(rhs, y0s, params, t0, t1, rtol, atol,
                                                                      max_steps, scale_cap)
     stats = np.zeros((y0s.shape[0], 5), dtype=np.int64)
-    out = _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, stats)
+    with _dynamic_schedule():
+        out = _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, stats)
     return out, stats[:, :4].copy()
 
 
@@ -490,7 +528,8 @@ def crossings(rhs, y0s, params, t1, *, index, period, max_crossings=10_000, rtol
     period = v.positive_scalar("period", period)
     max_crossings = v.positive_int("max_crossings", max_crossings)
     stats = np.zeros((y0s.shape[0], 5), dtype=np.int64)
-    out = _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, index, period, max_crossings,
+    with _dynamic_schedule():
+        out = _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, index, period, max_crossings,
                           stats)
     events = [out[i, : stats[i, 4]].copy() for i in range(y0s.shape[0])]
     return events, stats[:, :4].copy()

@@ -52,14 +52,18 @@ __all__ = ["DoublePendulum", "Equilibrium", "rhs_kernel", "pendulum_rhs"]
 
 @nb.njit(cache=True, inline="always")
 def rhs_kernel(y, alpha, beta, out):
-    """Hamilton's equations at state ``y[:4]`` written into ``out[:4]``."""
-    th1 = y[0]
-    th2 = y[1]
+    """Hamilton's equations at state ``y[:4]`` written into ``out[:4]``.
+
+    One sine-cosine pair per angle: sin and cos of Δθ come from the angle-difference formulas.
+    """
+    s1 = math.sin(y[0])
+    c1 = math.cos(y[0])
+    s2 = math.sin(y[1])
+    c2 = math.cos(y[1])
     p1 = y[2]
     p2 = y[3]
-    dth = th1 - th2
-    x = math.cos(dth)
-    s = math.sin(dth)
+    x = c1 * c2 + s1 * s2  # cos(θ1 − θ2)
+    s = s1 * c2 - c1 * s2  # sin(θ1 − θ2)
     ax = alpha * x
     inv_det = 1.0 / (beta - ax * ax)
     u = (p1 - ax * p2) * inv_det
@@ -67,8 +71,8 @@ def rhs_kernel(y, alpha, beta, out):
     k = alpha * s * u * v
     out[0] = u
     out[1] = v
-    out[2] = -k - (beta / alpha) * math.sin(th1)
-    out[3] = k - math.sin(th2)
+    out[2] = -k - (beta / alpha) * s1
+    out[3] = k - s2
 
 
 @nb.njit(cache=True)

@@ -39,6 +39,41 @@ def test_coefficients_are_scipy_s():
         np.testing.assert_array_equal(getattr(coef, name), getattr(scipy_coef, name))
 
 
+@nb.cfunc(RHS_SIGNATURE, cache=True)
+def nonlinear(t, y, params, out):
+    out[0] = math.sin(y[1]) + t
+    out[1] = y[0] * y[2] - params[0]
+    out[2] = math.cos(y[0] + y[1])
+
+
+def test_one_step_equals_scipy_rk_step():
+    """The unrolled stages and the error estimate against SciPy's own DOP853 step."""
+    from scipy.integrate._ivp.rk import DOP853, rk_step
+
+    params = np.array([0.7])
+
+    def fun(t, y):  # nonlinear, in plain Python
+        return np.array([math.sin(y[1]) + t, y[0] * y[2] - params[0], math.cos(y[0] + y[1])])
+
+    y = np.array([0.3, -1.2, 0.8])
+    t, h = 0.4, 0.37
+    f0 = fun(t, y)
+    K_ref = np.empty((DOP853.n_stages + 1, 3))
+    y_ref, f_ref = rk_step(fun, t, y, f0, h, DOP853.A, DOP853.B, DOP853.C, K_ref)
+    k = integrate._stages(f0.copy(), 3)
+    ynew = np.empty(3)
+    tmp = np.empty(3)
+    integrate._step(nonlinear, t, y, h, params, k, ynew, tmp)
+    K = np.array(k)
+    np.testing.assert_allclose(ynew, y_ref, rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(K, K_ref, rtol=1e-13, atol=1e-14)
+    scale = 1e-6 + np.maximum(np.abs(y), np.abs(ynew)) * 1e-6
+    solver = DOP853(fun, t, y, t + 1.0, rtol=1e-6, atol=1e-6)
+    ref_err = solver._estimate_error_norm(K_ref, h, scale)
+    err = integrate._error_norm(k, h, y, ynew, 1e-6, 1e-6, np.full(3, np.inf))
+    assert err == pytest.approx(ref_err, rel=1e-12)
+
+
 def test_same_steps_as_scipy_on_a_smooth_problem():
     """Same method and controller as solve_ivp(DOP853): same number of steps, same answer."""
     y, stats = solve(oscillator, [1.0, 0.0], [3.0], 20.0, rtol=1e-9, atol=1e-12)
