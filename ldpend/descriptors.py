@@ -67,7 +67,7 @@ def _ld_rhs(t, y, params, out):
 
 #: The flow augmented with the LD integrand: ``y = (theta1, theta2, p1, p2, L)``,
 #: ``params = [alpha, beta, p]``.
-ld_rhs = nb.cfunc(RHS_SIGNATURE, cache=True)(_ld_rhs)
+ld_rhs = nb.cfunc(RHS_SIGNATURE, cache=True, error_model="numpy")(_ld_rhs)
 
 
 def _check_common(pend, tau, p, rtol, atol, mode):

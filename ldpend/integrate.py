@@ -82,6 +82,10 @@ _C = np.ascontiguousarray(_coef.C[:_NS])
 _E3 = np.ascontiguousarray(_coef.E3)
 _E5 = np.ascontiguousarray(_coef.E5)
 
+#: Default number of interleaved trajectories per thread in :func:`solve_ensemble` (measured
+#: best on the project's 2-core machines by ``benchmarks/bench_engine.py --lanes``).
+DEFAULT_LANES = 4
+
 _SAFETY = 0.9
 _MIN_FACTOR = 0.2
 _MAX_FACTOR = 10.0
@@ -92,7 +96,7 @@ class IntegrationError(RuntimeError):
     """Raised when integrations failed and the caller asked for failures to raise."""
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _step(rhs, t, y, h, params, k, ynew, tmp):
     """One DOP853 step of size h from (t, y), the stage sums written out from the coefficient tables.
 
@@ -139,7 +143,7 @@ def _step(rhs, t, y, h, params, k, ynew, tmp):
     rhs(t + h, ynew, params, k[12])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _error_norm(k, h, y, ynew, rtol, atol, cap):
     """Hairer's combined 5th/3rd-order error estimate, as SciPy's DOP853 ``_estimate_error_norm``."""
     n = y.shape[0]
@@ -156,14 +160,14 @@ def _error_norm(k, h, y, ynew, rtol, atol, cap):
     return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _stages(f, n):
     """The 13 stage arrays of a step, the first being f itself."""
     return (f, np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
             np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _rms_scaled(a, y, rtol, atol, cap):
     acc = 0.0
     for i in range(a.shape[0]):
@@ -172,7 +176,7 @@ def _rms_scaled(a, y, rtol, atol, cap):
     return math.sqrt(acc / a.shape[0])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _initial_step(rhs, t0, y0, f0, params, direction, span, rtol, atol, cap, tmp, f1):
     """SciPy's ``select_initial_step`` (Hairer's heuristic) for an order-7 error estimate."""
     d0 = _rms_scaled(y0, y0, rtol, atol, cap)
@@ -195,7 +199,7 @@ def _initial_step(rhs, t0, y0, f0, params, direction, span, rtol, atol, cap, tmp
     return min(100.0 * h0, h1, span)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _all_finite(a):
     for i in range(a.shape[0]):
         if not math.isfinite(a[i]):
@@ -203,7 +207,7 @@ def _all_finite(a):
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, event_index, event_period, events, stats):
     """Core loop.  Returns the final state; fills stats = (status, nfev, naccept, nreject).
 
@@ -320,7 +324,263 @@ def _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, event_index,
     return y
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
+def _step_lanes(rhs, t, y, h, active, params, k, ynew, tmp):
+    """One DOP853 step in every active lane; lanes are independent trajectories, each with its own
+    t, h and state (rows of y).  Interleaving the lanes stage by stage lets the processor overlap
+    their right-hand sides, hiding the latency of one trajectory's dependency chain.  ``k`` has
+    shape (13, lanes, dim), k[0] = f(t, y) on entry; the arithmetic per lane is exactly that of
+    :func:`_step`."""
+    n = y.shape[1]
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (0.05260015195876773 * k[0, j_, i])
+            rhs(t[j_] + 0.05260015195876773 * hj, tmp[j_], params, k[1, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (0.0197250569845379 * k[0, j_, i] + 0.0591751709536137 * k[1, j_, i])
+            rhs(t[j_] + 0.0789002279381516 * hj, tmp[j_], params, k[2, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (0.02958758547680685 * k[0, j_, i] + 0.08876275643042054 * k[2, j_, i])
+            rhs(t[j_] + 0.1183503419072274 * hj, tmp[j_], params, k[3, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (0.2413651341592667 * k[0, j_, i] + -0.8845494793282861 * k[2, j_, i] + 0.924834003261792 * k[3, j_, i])
+            rhs(t[j_] + 0.2816496580927726 * hj, tmp[j_], params, k[4, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (0.037037037037037035 * k[0, j_, i] + 0.17082860872947386 * k[3, j_, i] + 0.12546768756682242 * k[4, j_, i])
+            rhs(t[j_] + 0.3333333333333333 * hj, tmp[j_], params, k[5, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (0.037109375 * k[0, j_, i] + 0.17025221101954405 * k[3, j_, i] + 0.06021653898045596 * k[4, j_, i] + -0.017578125 * k[5, j_, i])
+            rhs(t[j_] + 0.25 * hj, tmp[j_], params, k[6, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (0.03709200011850479 * k[0, j_, i] + 0.17038392571223998 * k[3, j_, i] + 0.10726203044637328 * k[4, j_, i] + -0.015319437748624402 * k[5, j_, i] + 0.008273789163814023 * k[6, j_, i])
+            rhs(t[j_] + 0.3076923076923077 * hj, tmp[j_], params, k[7, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (0.6241109587160757 * k[0, j_, i] + -3.3608926294469414 * k[3, j_, i] + -0.868219346841726 * k[4, j_, i] + 27.59209969944671 * k[5, j_, i] + 20.154067550477894 * k[6, j_, i] + -43.48988418106996 * k[7, j_, i])
+            rhs(t[j_] + 0.6512820512820513 * hj, tmp[j_], params, k[8, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (0.47766253643826434 * k[0, j_, i] + -2.4881146199716677 * k[3, j_, i] + -0.590290826836843 * k[4, j_, i] + 21.230051448181193 * k[5, j_, i] + 15.279233632882423 * k[6, j_, i] + -33.28821096898486 * k[7, j_, i] + -0.020331201708508627 * k[8, j_, i])
+            rhs(t[j_] + 0.6 * hj, tmp[j_], params, k[9, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (-0.9371424300859873 * k[0, j_, i] + 5.186372428844064 * k[3, j_, i] + 1.0914373489967295 * k[4, j_, i] + -8.149787010746927 * k[5, j_, i] + -18.52006565999696 * k[6, j_, i] + 22.739487099350505 * k[7, j_, i] + 2.4936055526796523 * k[8, j_, i] + -3.0467644718982196 * k[9, j_, i])
+            rhs(t[j_] + 0.8571428571428571 * hj, tmp[j_], params, k[10, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                tmp[j_, i] = y[j_, i] + hj * (2.273310147516538 * k[0, j_, i] + -10.53449546673725 * k[3, j_, i] + -2.0008720582248625 * k[4, j_, i] + -17.9589318631188 * k[5, j_, i] + 27.94888452941996 * k[6, j_, i] + -2.8589982771350235 * k[7, j_, i] + -8.87285693353063 * k[8, j_, i] + 12.360567175794303 * k[9, j_, i] + 0.6433927460157636 * k[10, j_, i])
+            rhs(t[j_] + 1.0 * hj, tmp[j_], params, k[11, j_])
+    for j_ in range(y.shape[0]):
+        if active[j_]:
+            hj = h[j_]
+            for i in range(n):
+                ynew[j_, i] = y[j_, i] + hj * (0.054293734116568765 * k[0, j_, i] + 4.450312892752409 * k[5, j_, i] + 1.8915178993145003 * k[6, j_, i] + -5.801203960010585 * k[7, j_, i] + 0.3111643669578199 * k[8, j_, i] + -0.1521609496625161 * k[9, j_, i] + 0.20136540080403034 * k[10, j_, i] + 0.04471061572777259 * k[11, j_, i])
+            rhs(t[j_] + hj, ynew[j_], params, k[12, j_])
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _error_norm_lane(k, j_, h, y, ynew, rtol, atol, cap):
+    """:func:`_error_norm` for lane ``j_`` of :func:`_step_lanes` (same arithmetic, same order)."""
+    n = y.shape[1]
+    e5 = 0.0
+    e3 = 0.0
+    for i in range(n):
+        sc = atol + rtol * min(max(abs(y[j_, i]), abs(ynew[j_, i])), cap[i])
+        a5 = (0.01312004499419488 * k[0, j_, i] + -1.2251564463762044 * k[5, j_, i] + -0.4957589496572502 * k[6, j_, i] + 1.6643771824549864 * k[7, j_, i] + -0.35032884874997366 * k[8, j_, i] + 0.3341791187130175 * k[9, j_, i] + 0.08192320648511571 * k[10, j_, i] + -0.022355307863886294 * k[11, j_, i]) / sc
+        a3 = (-0.18980075407240762 * k[0, j_, i] + 4.450312892752409 * k[5, j_, i] + 1.8915178993145003 * k[6, j_, i] + -5.801203960010585 * k[7, j_, i] + -0.4226823213237919 * k[8, j_, i] + -0.1521609496625161 * k[9, j_, i] + 0.20136540080403034 * k[10, j_, i] + 0.02265179219836082 * k[11, j_, i]) / sc
+        e5 += a5 * a5
+        e3 += a3 * a3
+    if e5 == 0.0 and e3 == 0.0:
+        return 0.0
+    return abs(h) * e5 / math.sqrt((e5 + 0.01 * e3) * n)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _finite_row(a, j_):
+    for i in range(a.shape[1]):
+        if not math.isfinite(a[j_, i]):
+            return False
+    return True
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _lanes(rhs, t0, t1, y0s, first, last, params, rtol, atol, cap, max_steps, n_lanes, out, stats):
+    """Integrate trajectories ``first .. last-1`` of ``y0s`` in ``n_lanes`` interleaved lanes.
+
+    Each lane runs the step-size controller of :func:`_integrate` (without events) on its own
+    trajectory; a lane that finishes takes the next waiting trajectory.  Results are bitwise
+    those of :func:`_integrate`, only the order of work differs.
+    """
+    n = y0s.shape[1]
+    nl = max(1, min(n_lanes, last - first))
+    y = np.empty((nl, n))
+    ynew = np.empty((nl, n))
+    tmp = np.empty((nl, n))
+    k = np.empty((_NS + 1, nl, n))
+    tmp1 = np.empty(n)
+    f1 = np.empty(n)
+    t = np.empty(nl)
+    t_new = np.empty(nl)
+    h = np.empty(nl)
+    h_abs = np.empty(nl)
+    rejected = np.zeros(nl, dtype=np.bool_)
+    active = np.zeros(nl, dtype=np.bool_)
+    traj = np.full(nl, -1, dtype=np.int64)
+    nfev = np.zeros(nl, dtype=np.int64)
+    nacc = np.zeros(nl, dtype=np.int64)
+    nrej = np.zeros(nl, dtype=np.int64)
+    direction = 1.0 if t1 >= t0 else -1.0
+    span = abs(t1 - t0)
+    nxt = first
+    for j_ in range(nl):
+        nxt = _lane_load(rhs, j_, nxt, last, t0, y0s, params, rtol, atol, cap, direction, span, y, k, t, h_abs,
+                         rejected, active, traj, nfev, nacc, nrej, tmp1, f1, out, stats)
+    while True:
+        any_active = False
+        for j_ in range(nl):
+            while active[j_]:
+                tl = t[j_]
+                min_step = 10.0 * abs(np.nextafter(tl, direction * np.inf) - tl)
+                status = -1
+                if not rejected[j_]:
+                    if nacc[j_] + nrej[j_] >= max_steps:
+                        status = MAX_STEPS
+                    elif h_abs[j_] < min_step:
+                        h_abs[j_] = min_step
+                elif h_abs[j_] < min_step:
+                    status = STEP_TOO_SMALL
+                elif nacc[j_] + nrej[j_] >= max_steps:
+                    status = MAX_STEPS
+                if status >= 0:
+                    _lane_finish(j_, status, y, traj, nfev, nacc, nrej, out, stats)
+                    nxt = _lane_load(rhs, j_, nxt, last, t0, y0s, params, rtol, atol, cap, direction, span, y, k,
+                                     t, h_abs, rejected, active, traj, nfev, nacc, nrej, tmp1, f1, out, stats)
+                    continue
+                tn = tl + direction * h_abs[j_]
+                if direction * (tn - t1) > 0.0:
+                    tn = t1
+                t_new[j_] = tn
+                h[j_] = tn - tl
+                h_abs[j_] = abs(h[j_])
+                any_active = True
+                break
+        if not any_active:
+            break
+        _step_lanes(rhs, t, y, h, active, params, k, ynew, tmp)
+        for j_ in range(nl):
+            if not active[j_]:
+                continue
+            nfev[j_] += _NS
+            err = _error_norm_lane(k, j_, h[j_], y, ynew, rtol, atol, cap)
+            if not math.isfinite(err):
+                h_abs[j_] *= _MIN_FACTOR
+                rejected[j_] = True
+                nrej[j_] += 1
+            elif err < 1.0:
+                if err == 0.0:
+                    factor = _MAX_FACTOR
+                else:
+                    factor = min(_MAX_FACTOR, _SAFETY * err**_ERROR_EXPONENT)
+                if rejected[j_]:
+                    factor = min(1.0, factor)
+                h_abs[j_] *= factor
+                rejected[j_] = False
+                nacc[j_] += 1
+                t[j_] = t_new[j_]
+                for i in range(n):
+                    y[j_, i] = ynew[j_, i]
+                    k[0, j_, i] = k[_NS, j_, i]
+                status = -1
+                if not _finite_row(y, j_) or not _finite_row(k[0], j_):
+                    status = NOT_FINITE
+                elif direction * (t[j_] - t1) >= 0.0:
+                    status = SUCCESS
+                if status >= 0:
+                    _lane_finish(j_, status, y, traj, nfev, nacc, nrej, out, stats)
+                    nxt = _lane_load(rhs, j_, nxt, last, t0, y0s, params, rtol, atol, cap, direction, span, y, k,
+                                     t, h_abs, rejected, active, traj, nfev, nacc, nrej, tmp1, f1, out, stats)
+            else:
+                h_abs[j_] *= max(_MIN_FACTOR, _SAFETY * err**_ERROR_EXPONENT)
+                rejected[j_] = True
+                nrej[j_] += 1
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _lane_finish(j_, status, y, traj, nfev, nacc, nrej, out, stats):
+    m = traj[j_]
+    for i in range(y.shape[1]):
+        out[m, i] = y[j_, i]
+    stats[m, 0] = status
+    stats[m, 1] = nfev[j_]
+    stats[m, 2] = nacc[j_]
+    stats[m, 3] = nrej[j_]
+    stats[m, 4] = 0
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _lane_load(rhs, j_, nxt, last, t0, y0s, params, rtol, atol, cap, direction, span, y, k, t, h_abs, rejected,
+               active, traj, nfev, nacc, nrej, tmp1, f1, out, stats):
+    """Put the next waiting trajectory into lane j_ (or deactivate it); returns the new queue position.
+
+    The start is that of :func:`_integrate`: one evaluation of f, then the initial-step heuristic.
+    """
+    active[j_] = False
+    while nxt < last:
+        m = nxt
+        nxt += 1
+        n = y.shape[1]
+        for i in range(n):
+            y[j_, i] = y0s[m, i]
+        traj[j_] = m
+        nfev[j_] = 0
+        nacc[j_] = 0
+        nrej[j_] = 0
+        rejected[j_] = False
+        t[j_] = t0
+        if span == 0.0:
+            _lane_finish(j_, SUCCESS, y, traj, nfev, nacc, nrej, out, stats)
+            continue
+        rhs(t0, y[j_], params, k[0, j_])
+        nfev[j_] = 1
+        if not _finite_row(k[0], j_):
+            _lane_finish(j_, NOT_FINITE, y, traj, nfev, nacc, nrej, out, stats)
+            continue
+        h_abs[j_] = _initial_step(rhs, t0, y[j_], k[0, j_], params, direction, span, rtol, atol, cap, tmp1, f1)
+        nfev[j_] = 2
+        active[j_] = True
+        break
+    return nxt
+
+
+@nb.njit(cache=True, error_model="numpy")
 def _locate(rhs, t, y, h, y_end_index, params, index, level, k2, yev, tmp):
     """Find h* in (0, h] with y(t + h*)[index] = level, y(t + h*) from one fresh DOP853 step.
 
@@ -367,7 +627,7 @@ _SIG_SOLVE = types.float64[::1](
 )
 
 
-@nb.njit(_SIG_SOLVE, cache=True)
+@nb.njit(_SIG_SOLVE, cache=True, error_model="numpy")
 def _solve_one(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, stats):
     events = np.empty((0, y0.shape[0] + 1))
     return _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, -1, 1.0, events, stats)
@@ -376,17 +636,21 @@ def _solve_one(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, stats):
 @nb.njit(
     types.float64[:, ::1](
         _RHS, types.float64, types.float64, types.float64[:, ::1], types.float64[::1],
-        types.float64, types.float64, types.float64[::1], types.int64, types.int64[:, ::1],
+        types.float64, types.float64, types.float64[::1], types.int64, types.int64, types.int64,
+        types.int64[:, ::1],
     ),
     cache=True,
     parallel=True,
+    error_model="numpy",
 )
-def _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, stats):
+def _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, n_lanes, group, stats):
     n = y0s.shape[0]
     out = np.empty_like(y0s)
-    for i in nb.prange(n):
-        events = np.empty((0, y0s.shape[1] + 1))
-        out[i] = _integrate(rhs, t0, t1, y0s[i], params, rtol, atol, cap, max_steps, -1, 1.0, events, stats[i])
+    n_groups = (n + group - 1) // group
+    for g in nb.prange(n_groups):
+        first = g * group
+        last = min(n, first + group)
+        _lanes(rhs, t0, t1, y0s, first, last, params, rtol, atol, cap, max_steps, n_lanes, out, stats)
     return out
 
 
@@ -398,6 +662,7 @@ def _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, stats):
     ),
     cache=True,
     parallel=True,
+    error_model="numpy",
 )
 def _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, index, period, max_events, stats):
     n = y0s.shape[0]
@@ -487,18 +752,33 @@ def solve(rhs, y0, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_
     return y, dict(zip(STATS_FIELDS, (int(s) for s in stats[:4])))
 
 
-def solve_ensemble(rhs, y0s, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_000, scale_cap=None):
+def solve_ensemble(rhs, y0s, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_steps=1_000_000, scale_cap=None,
+                   lanes=DEFAULT_LANES, group=None):
     """Integrate many initial conditions in parallel (numba threads, one trajectory each).
 
-    Same parameters as :func:`solve` with ``y0s`` of shape (n, dim).  Returns the final
-    states, shape (n, dim), and an int64 array of shape (n, 4) whose columns are
-    :data:`STATS_FIELDS` (status, nfev, naccept, nreject).
+    Same parameters as :func:`solve` with ``y0s`` of shape (n, dim), plus
+
+    lanes : int
+        Trajectories advanced together, interleaved stage by stage, by each thread (each with
+        its own step size).  One trajectory's stages form a chain of dependent right-hand-side
+        evaluations whose latency, not arithmetic, bounds its speed; interleaving independent
+        trajectories lets the processor overlap them.  The results do not depend on it.
+    group : int, optional
+        Trajectories per parallel task (default: ``2 * lanes``), handed to threads one task at a time.
+
+    Returns the final states, shape (n, dim), and an int64 array of shape (n, 4) whose columns
+    are :data:`STATS_FIELDS` (status, nfev, naccept, nreject).  Each row is bitwise what
+    :func:`solve` returns for that initial condition.
     """
+    from . import _validate as v
+
+    lanes = v.positive_int("lanes", lanes)
+    group = 2 * lanes if group is None else v.positive_int("group", group)
     rhs, y0s, params, t0, t1, rtol, atol, max_steps, cap = _prepare(rhs, y0s, params, t0, t1, rtol, atol,
                                                                      max_steps, scale_cap)
     stats = np.zeros((y0s.shape[0], 5), dtype=np.int64)
     with _dynamic_schedule():
-        out = _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, stats)
+        out = _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, lanes, group, stats)
     return out, stats[:, :4].copy()
 
 

@@ -45,21 +45,21 @@ import numba as nb
 import numpy as np
 
 from . import _validate
+from ._trig import sincos
 from .integrate import RHS_SIGNATURE
 
 __all__ = ["DoublePendulum", "Equilibrium", "rhs_kernel", "pendulum_rhs"]
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def rhs_kernel(y, alpha, beta, out):
     """Hamilton's equations at state ``y[:4]`` written into ``out[:4]``.
 
-    One sine-cosine pair per angle: sin and cos of Δθ come from the angle-difference formulas.
+    One sine-cosine pair per angle (:func:`ldpend._trig.sincos`, one range reduction for both);
+    sin and cos of Δθ come from the angle-difference formulas.
     """
-    s1 = math.sin(y[0])
-    c1 = math.cos(y[0])
-    s2 = math.sin(y[1])
-    c2 = math.cos(y[1])
+    s1, c1 = sincos(y[0])
+    s2, c2 = sincos(y[1])
     p1 = y[2]
     p2 = y[3]
     x = c1 * c2 + s1 * s2  # cos(θ1 − θ2)
@@ -75,7 +75,7 @@ def rhs_kernel(y, alpha, beta, out):
     out[3] = k - s2
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def energy_kernel(y, alpha, beta):
     """The Hamiltonian at state ``y[:4]``."""
     x = math.cos(y[0] - y[1])
@@ -86,7 +86,7 @@ def energy_kernel(y, alpha, beta):
     return kinetic - (beta / alpha) * math.cos(y[0]) - math.cos(y[1])
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def jacobian_kernel(y, alpha, beta, out):
     """The 4x4 Jacobian of Hamilton's equations at ``y`` written into ``out``.
 
@@ -139,10 +139,10 @@ def _pendulum_rhs(t, y, params, out):
 
 #: Hamilton's equations as a compiled C callback with the integrators' signature
 #: ``rhs(t, y, params, out)``, ``params = [alpha, beta]``.
-pendulum_rhs = nb.cfunc(RHS_SIGNATURE, cache=True)(_pendulum_rhs)
+pendulum_rhs = nb.cfunc(RHS_SIGNATURE, cache=True, error_model="numpy")(_pendulum_rhs)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _field_batch(states, alpha, beta):
     out = np.empty_like(states)
     for i in range(states.shape[0]):
@@ -150,7 +150,7 @@ def _field_batch(states, alpha, beta):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _energy_batch(states, alpha, beta):
     out = np.empty(states.shape[0])
     for i in range(states.shape[0]):
@@ -158,7 +158,7 @@ def _energy_batch(states, alpha, beta):
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _jacobian_batch(states, alpha, beta):
     out = np.empty((states.shape[0], 4, 4))
     for i in range(states.shape[0]):

@@ -51,12 +51,18 @@ def test_flow_matches_scipy_step_for_step():
 
 
 def test_golden_regular_ld():
-    """alpha=1, sigma=8, H0=-9, (theta1, p1) = (0.2, 0.5), tau=700: 2101.0800265 at rtol 1e-13
-    (rtol 1e-12 gives 2101.0800276, 1e-11 gives 2101.08033: converging to ~1e-9 relative)."""
+    """alpha=1, sigma=8, H0=-9, (theta1, p1) = (0.2, 0.5), tau=700: LD = 2101.08002 (+-2e-4).
+
+    The paper's scheme does not converge smoothly with the tolerance (the square-root cusps of
+    the integrand): measured 2101.13500 (rtol 1e-8), 2101.08036 (1e-10), 2101.08040 (1e-11),
+    2101.08012 (1e-12), 2101.08018 (1e-13), 2101.08002 (1e-14); a change of the last bit of sin
+    moved the 1e-13 value by 7e-8 relative.  So the golden value is good to ~1e-7 only; the
+    converged reference is the fast-LD issue's business."""
     pend = L.DoublePendulum(1.0, 8.0)
     s = L.section_state(pend, -9.0, 0.2, 0.5)
-    golden = 2101.0800265
-    assert L.lagrangian_descriptor(pend, s, rtol=1e-13, atol=1e-13)[0] == pytest.approx(golden, rel=1e-8)
+    golden = 2101.08002
+    for rtol in (1e-13, 1e-14):
+        assert L.lagrangian_descriptor(pend, s, rtol=rtol, atol=rtol)[0] == pytest.approx(golden, rel=1e-7)
     # the paper's tolerance: good to the 1e-5 level only (design notes: 1e-5 to 8e-4)
     assert L.lagrangian_descriptor(pend, s)[0] == pytest.approx(golden, rel=1e-4)
 
