@@ -27,6 +27,6 @@ def test_sincos_matches_numpy_to_a_few_ulp(scale):
 def test_sincos_special_points():
     x = np.array([0.0, -0.0, np.pi / 4, np.pi / 2, np.pi, 3 * np.pi / 2, 2 * np.pi, -np.pi / 3, 1e4 * np.pi])
     s, c = _both(x)
-    np.testing.assert_allclose(s, np.sin(x), atol=4.5e-16 * np.maximum(1, np.abs(x) * 1e-12))
-    np.testing.assert_allclose(c, np.cos(x), atol=4.5e-16 * np.maximum(1, np.abs(x) * 1e-12))
+    np.testing.assert_allclose(s, np.sin(x), rtol=0, atol=4.5e-16)
+    np.testing.assert_allclose(c, np.cos(x), rtol=0, atol=4.5e-16)
     np.testing.assert_allclose(s * s + c * c, 1.0, atol=1e-15)
