@@ -12,9 +12,12 @@ problem with the same controller):
 
 Then the parallel speed-up of ldpend.chaos_indicators on an ensemble: all cores vs one thread.
 
-SciPy's right-hand side is ldpend's own kernel run as plain Python (``rhs_kernel.py_func``),
-the fastest way a SciPy user would write it with the math module; no wall-clock time is
-asserted anywhere, this script only prints.
+Two SciPy baselines, both checked against ``DoublePendulum.vector_field`` before timing:
+``scipy(math)``, a right-hand side in plain Python with the ``math`` module returning a list
+(the fastest pure-Python form we know), and ``scipy(numpy)``, the usual NumPy form returning an
+array.  ldpend's times are medians of five runs on one thread (the machine is a shared VM
+whose speed wanders by 10-20 % between runs; SciPy, at seconds per run, is timed once).
+No wall-clock time is asserted anywhere: this script only prints.
 
 Usage:  python benchmarks/bench_engine.py [--quick] [--json results.json]
 """
@@ -33,36 +36,73 @@ from scipy.integrate import solve_ivp
 
 import ldpend as L
 from ldpend.descriptors import integrate_ld
-from ldpend.model import rhs_kernel
 
 CASES = [(1.0, 1.0, -2.0), (1.0, 1.0, 0.0), (1.0, 1.0, 5.0), (1.0, 1.0, 20.0),
          (1.0, 8.0, -9.0), (1.0, 8.0, 20.0), (1.0, 8.0, 100.0)]
 TAU, RTOL = 700.0, 1e-8
 
 
-def scipy_ld(pend, state, tau=TAU, rtol=RTOL):
-    kernel = rhs_kernel.py_func
-    alpha, beta = pend.alpha, pend.beta
-    out = np.empty(4)
+def rhs_math(alpha, beta):
+    """Hamilton's equations plus the LD integrand, plain Python with the math module."""
+    ba = beta / alpha
+    sin, cos, sqrt = math.sin, math.cos, math.sqrt
 
     def fun(t, y):
-        kernel(y, alpha, beta, out)
-        return [out[0], out[1], out[2], out[3],
-                math.sqrt(abs(out[0])) + math.sqrt(abs(out[1])) + math.sqrt(abs(out[2])) + math.sqrt(abs(out[3]))]
+        th1, th2, p1, p2 = y[0], y[1], y[2], y[3]
+        d = th1 - th2
+        x = cos(d)
+        ax = alpha * x
+        inv = 1.0 / (beta - ax * ax)
+        u = (p1 - ax * p2) * inv
+        v = (beta * p2 - ax * p1) * inv
+        k = alpha * sin(d) * u * v
+        f2 = -k - ba * sin(th1)
+        f3 = k - sin(th2)
+        return [u, v, f2, f3, sqrt(abs(u)) + sqrt(abs(v)) + sqrt(abs(f2)) + sqrt(abs(f3))]
 
+    return fun
+
+
+def rhs_numpy(alpha, beta):
+    """The same in the usual NumPy style (paper's matrix form B^-1 p)."""
+
+    def fun(t, y):
+        th, p = y[:2], y[2:4]
+        d = th[0] - th[1]
+        x = np.cos(d)
+        binv = np.array([[1.0, -alpha * x], [-alpha * x, beta]]) / (beta - alpha**2 * x**2)
+        w = binv @ p
+        k = alpha * np.sin(d) * w[0] * w[1]
+        pdot = np.array([-k, k]) - np.array([beta / alpha * np.sin(th[0]), np.sin(th[1])])
+        f = np.concatenate([w, pdot])
+        return np.append(f, np.sum(np.sqrt(np.abs(f))))
+
+    return fun
+
+
+def check_baselines(pend, state):
+    ref = pend.vector_field(state)
+    for make in (rhs_math, rhs_numpy):
+        got = np.asarray(make(pend.alpha, pend.beta)(0.0, np.r_[state, 0.0]), dtype=float)
+        np.testing.assert_allclose(got[:4], ref, rtol=1e-12, atol=1e-12)
+        assert abs(got[4] - np.sqrt(np.abs(ref)).sum()) < 1e-12
+
+
+def scipy_ld(pend, state, tau=TAU, rtol=RTOL, make=rhs_math):
+    fun = make(pend.alpha, pend.beta)
     t0 = time.perf_counter()
     sol = solve_ivp(fun, (0.0, tau), np.r_[state, 0.0], method="DOP853", rtol=rtol, atol=rtol)
     return sol.y[4, -1], sol.nfev, time.perf_counter() - t0
 
 
-def best_of(fn, repeat=3):
-    best = math.inf
+def median_time(fn, repeat=5):
+    times = []
     result = None
     for _ in range(repeat):
         t0 = time.perf_counter()
         result = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, result
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), result
 
 
 def main():
@@ -78,40 +118,45 @@ def main():
     rows = []
     print(f"ldpend {L.__version__}, numba {numba.__version__}, numpy {np.__version__}, "
           f"{platform.processor() or platform.machine()}, {n_threads} threads; tau={TAU}, rtol=atol={RTOL}")
-    header = ("alpha sigma    H0 | scipy traj s  nfev   | ldpend traj ms  nfev   | ratio | "
-              "scipy point s | ldpend point ms | ratio")
+    header = ("alpha sigma    H0 | scipy(math) s  nfev   | scipy(numpy) s | ldpend ms  nfev   | ratio math  numpy |"
+              " point: scipy(math) s  ldpend ms  ratio")
     print(header)
     print("-" * len(header))
     for alpha, sigma, energy in cases:
         pend = L.DoublePendulum(alpha, sigma)
         th, p1 = L.sample_section(pend, energy, 1, seed=0)[0]
         center = L.section_state(pend, energy, th, p1)
+        check_baselines(pend, center)
         nb_states, valid = L.neighbours(pend, energy, [th], [p1])
         five = np.vstack([center[None], nb_states[0][valid[0]]])
         numba.set_num_threads(1)
-        t_traj, (ld, _, stats, _) = best_of(lambda: integrate_ld(pend, center, angles="raw"))
-        t_point, _ = best_of(lambda: L.chaos_indicators(pend, energy, [th], [p1], angles="raw"))
+        t_traj, (ld, _, stats, _) = median_time(lambda: integrate_ld(pend, center, angles="raw"))
+        t_point, _ = median_time(lambda: L.chaos_indicators(pend, energy, [th], [p1], angles="raw"))
         numba.set_num_threads(n_threads)
         scipy_times, scipy_nfev = [], []
-        for s in five:
-            _, nfev, dt = scipy_ld(pend, s)
+        for s_ in five:
+            _, nfev, dt = scipy_ld(pend, s_)
             scipy_times.append(dt)
             scipy_nfev.append(nfev)
+        _, _, t_numpy = scipy_ld(pend, center, make=rhs_numpy)
         row = {
             "alpha": alpha, "sigma": sigma, "energy": energy, "theta1": float(th), "p1": float(p1),
-            "scipy_traj_s": scipy_times[0], "scipy_traj_nfev": scipy_nfev[0],
+            "scipy_math_traj_s": scipy_times[0], "scipy_traj_nfev": scipy_nfev[0], "scipy_numpy_traj_s": t_numpy,
             "ldpend_traj_s": t_traj, "ldpend_traj_nfev": int(stats[0, 1]),
-            "traj_ratio": scipy_times[0] / t_traj,
-            "scipy_point_s": float(np.sum(scipy_times)), "ldpend_point_s": t_point,
-            "point_ratio": float(np.sum(scipy_times)) / t_point,
+            "traj_ratio_math": scipy_times[0] / t_traj, "traj_ratio_numpy": t_numpy / t_traj,
+            "scipy_math_point_s": float(np.sum(scipy_times)), "ldpend_point_s": t_point,
+            "point_ratio_math": float(np.sum(scipy_times)) / t_point,
         }
         rows.append(row)
-        print(f"{alpha:5g} {sigma:5g} {energy:5g} | {row['scipy_traj_s']:12.3f} {row['scipy_traj_nfev']:7d} | "
-              f"{1e3 * t_traj:14.2f} {row['ldpend_traj_nfev']:7d} | {row['traj_ratio']:5.0f} | "
-              f"{row['scipy_point_s']:13.2f} | {1e3 * t_point:15.1f} | {row['point_ratio']:5.0f}", flush=True)
-    ratios = [r["traj_ratio"] for r in rows]
-    print(f"per-trajectory speed-up over SciPy: min {min(ratios):.0f}x, median {np.median(ratios):.0f}x, "
-          f"max {max(ratios):.0f}x (target >= 100x)")
+        print(f"{alpha:5g} {sigma:5g} {energy:5g} | {scipy_times[0]:13.3f} {scipy_nfev[0]:7d} | {t_numpy:14.3f} | "
+              f"{1e3 * t_traj:9.2f} {row['ldpend_traj_nfev']:7d} | {row['traj_ratio_math']:10.0f} "
+              f"{row['traj_ratio_numpy']:6.0f} | {row['scipy_math_point_s']:20.2f} {1e3 * t_point:10.1f} "
+              f"{row['point_ratio_math']:6.0f}", flush=True)
+    for key, what in (("traj_ratio_math", "one trajectory, vs scipy(math)"),
+                      ("traj_ratio_numpy", "one trajectory, vs scipy(numpy)"),
+                      ("point_ratio_math", "one point (5 trajectories, interleaved), vs scipy(math)")):
+        r = [row[key] for row in rows]
+        print(f"speed-up {what}: min {min(r):.0f}x, median {np.median(r):.0f}x, max {max(r):.0f}x (target >= 100x)")
     ns_per_eval = [r["ldpend_traj_s"] / r["ldpend_traj_nfev"] * 1e9 for r in rows]
     print(f"ldpend cost per right-hand-side evaluation (incl. the integrator): median {np.median(ns_per_eval):.0f} ns")
 
@@ -120,9 +165,9 @@ def main():
     n = 16 if args.quick else 48
     pts = L.sample_section(pend, 20.0, n, seed=1)
     numba.set_num_threads(1)
-    t1, _ = best_of(lambda: L.chaos_indicators(pend, 20.0, pts[:, 0], pts[:, 1], chunk_size=n), repeat=1)
+    t1, _ = median_time(lambda: L.chaos_indicators(pend, 20.0, pts[:, 0], pts[:, 1], chunk_size=n), repeat=3)
     numba.set_num_threads(n_threads)
-    tn, _ = best_of(lambda: L.chaos_indicators(pend, 20.0, pts[:, 0], pts[:, 1], chunk_size=n), repeat=1)
+    tn, _ = median_time(lambda: L.chaos_indicators(pend, 20.0, pts[:, 0], pts[:, 1], chunk_size=n), repeat=3)
     print(f"ensemble of {n} points (alpha=sigma=1, H0=20, 5 trajectories each): 1 thread {t1:.2f} s, "
           f"{n_threads} threads {tn:.2f} s, speed-up {t1 / tn:.2f}x (target >= 1.8x on 2 cores); "
           f"{tn / n * 1e3:.1f} ms per point on {n_threads} threads")
