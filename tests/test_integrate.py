@@ -99,13 +99,25 @@ def test_backward_integration_returns_to_the_start():
     np.testing.assert_allclose(y0, [0.3, -0.2], atol=1e-10)
 
 
-def test_ensemble_equals_single_runs():
-    y0s = np.array([[1.0, 0.0], [0.0, 1.0], [0.5, -0.5]])
-    out, stats = solve_ensemble(oscillator, y0s, [2.0], 7.0, rtol=1e-10, atol=1e-10)
+@pytest.mark.parametrize("lanes,group", [(1, 1), (2, 3), (4, 8), (8, 2)])
+def test_ensemble_equals_single_runs_bitwise(lanes, group):
+    """Interleaved lanes change the order of work only: every row is bitwise what solve() gives,
+    including trajectories that fail (max_steps) or start with t1 = t0."""
+    rng = np.random.default_rng(4)
+    y0s = rng.normal(size=(11, 2))
+    params = [2.0]
+    out, stats = solve_ensemble(oscillator, y0s, params, 7.0, rtol=1e-10, atol=1e-10, lanes=lanes, group=group)
     for y0, y, s in zip(y0s, out, stats):
-        y_single, st = solve(oscillator, y0, [2.0], 7.0, rtol=1e-10, atol=1e-10)
+        y_single, st = solve(oscillator, y0, params, 7.0, rtol=1e-10, atol=1e-10)
         np.testing.assert_array_equal(y, y_single)
-        assert s[1] == st["nfev"]
+        assert s.tolist() == [st[k] for k in integrate.STATS_FIELDS]
+    out, stats = solve_ensemble(oscillator, y0s, params, 700.0, max_steps=40, lanes=lanes, group=group)
+    assert (stats[:, 0] == integrate.MAX_STEPS).all()
+    for y0, y in zip(y0s, out):
+        np.testing.assert_array_equal(y, solve(oscillator, y0, params, 700.0, max_steps=40)[0])
+    out, stats = solve_ensemble(oscillator, y0s, params, 0.0, lanes=lanes, group=group)
+    np.testing.assert_array_equal(out, y0s)
+    assert (stats[:, 0] == 0).all()
 
 
 def test_failures_are_flagged_not_silent():
