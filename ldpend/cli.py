@@ -4,6 +4,7 @@
                        ensemble's own histogram thresholds, written to CSV as it goes (resumable).
 ``ldpend info``        critical energies and equilibria of a pendulum.
 ``ldpend poincare``    Poincaré section crossings of orbits started at given points.
+``ldpend sweep``       chaotic fractions over a grid of (α, σ, H0), on Dask, into a resumable store.
 
 Run ``ldpend COMMAND --help`` for the options of each.
 """
@@ -19,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from . import _validate
 
 __all__ = ["main"]
 
@@ -107,6 +110,44 @@ def _parser():
     ps.add_argument("--t-max", type=_float("t-max"), default=1000.0, help="integration time per orbit")
     ps.add_argument("--rtol", type=_float("rtol"), default=1e-10, help="relative (= absolute) tolerance")
     ps.add_argument("--out", type=Path, required=True, help="output CSV file")
+
+    sw = sub.add_parser(
+        "sweep", formatter_class=_Formatter, help="chaotic fractions over a grid of (α, σ, H0)",
+        description="Compute LD indicators for n points per energy level over a grid of (α, σ, H0) and, per "
+                    "level, each indicator's histogram threshold, modality and chaotic fraction. Tasks (a chunk "
+                    "of points of one level) run on Dask: a local cluster with one worker per core, or the "
+                    "cluster at --scheduler. Every finished task is written atomically to the store; rerunning "
+                    "the same command computes only what is missing. Energies default to the paper's 170 levels "
+                    "per pair (40 in [H1, H4), 130 above H4; see ldpend.sweep).",
+        epilog="Examples:\n  ldpend sweep --store data/demo --alpha 1 --sigma 1 8 --profile test\n"
+               "  ldpend sweep --store data/full --preset paper --profile full --scheduler tcp://head:8786\n"
+               "  ldpend sweep --store data/demo --status",
+    )
+    sw.add_argument("--store", type=Path, required=True, help="the store directory")
+    sw.add_argument("--status", action="store_true", help="report what is done and what remains, then exit")
+    sw.add_argument("--preset", choices=["paper"], default=None,
+                    help="the paper's grid: α, σ in 2^-4..2^4 (81 pairs) with its energies")
+    sw.add_argument("--alpha", type=_float("alpha"), nargs="+", default=None, help="length ratios α")
+    sw.add_argument("--sigma", type=_float("sigma"), nargs="+", default=None, help="mass ratios σ")
+    sw.add_argument("--energies", type=_float("energies"), nargs="+", default=None,
+                    help="energy levels for every pair (default: the paper's levels of each pair)")
+    sw.add_argument("--n-below", type=int, default=40, help="paper levels in [H1, H4)")
+    sw.add_argument("--n-above", type=int, default=130, help="paper levels above H4, unit steps")
+    sw.add_argument("--profile", choices=["test", "book", "full"], default=None,
+                    help="ensemble sizes (default: $LDPEND_PROFILE or book)")
+    sw.add_argument("--n-points", type=int, default=None, help="points per level (default: the profile's)")
+    sw.add_argument("--chunk-size", type=int, default=None, help="points per task (default: the profile's)")
+    sw.add_argument("--seed", type=int, default=0, help="sweep seed (task seeds derive from it)")
+    sw.add_argument("--tau", type=_float("tau"), default=700.0, help="integration time τ")
+    sw.add_argument("--rtol", type=_float("rtol"), default=1e-8, help="relative tolerance")
+    sw.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
+    sw.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance")
+    sw.add_argument("--p", type=_float("p"), default=0.5, help="LD exponent")
+    sw.add_argument("--angles", choices=["wrapped", "raw"], default="wrapped", help="error scale of the angles")
+    sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:port)")
+    sw.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
+    sw.add_argument("--serial", action="store_true", help="run the tasks in this process, without Dask")
+    sw.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
     return parser
 
 
@@ -141,7 +182,6 @@ def _cmd_indicators(args):
     from tqdm.auto import tqdm
 
     import ldpend as L
-    from ldpend import _validate
 
     pend = L.DoublePendulum(args.alpha, args.sigma)
     energy = pend.check_energy(args.energy)
@@ -255,6 +295,50 @@ def _cmd_poincare(args):
     return 0
 
 
+def _cmd_sweep(args):
+    from ldpend import sweep as S
+
+    if args.status:
+        status = S.sweep_status(args.store)
+        store = S.Store.open(args.store, None, create=False)
+        print(f"store {args.store}: settings {store.settings.as_dict()}")
+        if status.empty:
+            print("no levels requested yet")
+        else:
+            print(status.to_string(index=False))
+            done, total = int(status["chunks_done"].sum()), int(status["chunks"].sum())
+            print(f"{done} of {total} tasks done, {int(status['levels_done'].sum())} of "
+                  f"{int(status['levels'].sum())} levels summarised")
+        return 0
+    if args.preset == "paper":
+        alphas = args.alpha or list(S.PAPER_ALPHAS)
+        sigmas = args.sigma or list(S.PAPER_SIGMAS)
+    else:
+        if not args.alpha or not args.sigma:
+            raise ValueError("give --alpha and --sigma (one or more values each), or --preset paper")
+        alphas, sigmas = args.alpha, args.sigma
+    if args.workers is not None:
+        _validate.positive_int("workers", args.workers)
+    settings = S.SweepSettings.from_profile(
+        args.profile, tau=args.tau, rtol=args.rtol, atol=args.rtol if args.atol is None else args.atol,
+        spacing=args.spacing, p=args.p, angles=args.angles, n_points=args.n_points, chunk_size=args.chunk_size,
+        seed=args.seed)
+    levels = S.make_grid(alphas, sigmas, args.energies, n_below=args.n_below, n_above=args.n_above)
+    summary = S.run_sweep(args.store, levels, settings, executor="serial" if args.serial else "dask",
+                          scheduler=args.scheduler, n_workers=args.workers, progress=not args.no_progress)
+    mine = summary.merge(pd.DataFrame([{"alpha": lv.alpha, "sigma": lv.sigma, "energy": lv.energy} for lv in levels]))
+    print(f"{len(mine)} levels in {args.store} ({settings.n_points} points each, tau={settings.tau:g}, "
+          f"rtol={settings.rtol:g}, mode={settings.mode})")
+    per_pair = mine.groupby(["alpha", "sigma"]).agg(levels=("energy", "size"), max_fraction_S=("fraction_S", "max"),
+                                                    mean_fraction_S=("fraction_S", "mean"),
+                                                    core_seconds=("seconds", "sum"))
+    print(per_pair.to_string())
+    secs = mine["seconds"].sum()
+    print(f"cost: {secs:.1f} core-seconds, {secs / max(1, len(mine)):.2f} per level, "
+          f"{secs / max(1, len(mine) * settings.n_points) * 1e3:.1f} ms per point")
+    return 0
+
+
 def main(argv=None) -> int:
     """Entry point of the ``ldpend`` command."""
     parser = _parser()
@@ -262,7 +346,8 @@ def main(argv=None) -> int:
     if args.command is None:
         parser.print_help()
         return 0
-    handler = {"indicators": _cmd_indicators, "info": _cmd_info, "poincare": _cmd_poincare}[args.command]
+    handler = {"indicators": _cmd_indicators, "info": _cmd_info, "poincare": _cmd_poincare,
+               "sweep": _cmd_sweep}[args.command]
     try:
         return handler(args)
     except ValueError as exc:

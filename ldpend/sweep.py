@@ -1,0 +1,511 @@
+r"""Sweeps over (α, σ, H0): tasks on Dask, a resumable Parquet store, provenance.
+
+A sweep computes, for every energy level of a grid, the LD and indicators of ``n_points``
+random points of Σ(H0) and then, per level, each indicator's histogram threshold, modality and
+chaotic fraction (paper, sections 3–4).
+
+**Tasks.** A task is one chunk of ``chunk_size`` points of one level.  Its points come from
+:func:`ldpend.sample_section` with a seed derived from (sweep seed, α, σ, H0, chunk index) by
+NumPy's ``SeedSequence``, so any rerun of a task, on any worker, gives the same rows.
+
+**Execution.** On ``dask.distributed``: by default a local cluster with one single-threaded
+worker process per core; ``scheduler="tcp://host:port"`` runs the same tasks on an existing
+cluster unchanged.  ``executor="serial"`` runs them in this process (notebooks, debugging).
+Workers only compute; the driver writes every result, so workers need no shared filesystem.
+
+**Store** (a directory, e.g. ``data/book-alpha1``)::
+
+    manifest.json                               settings, provenance, the grids requested
+    points/alpha_1.0/sigma_8.0/energy_16.025/chunk_00000.parquet   one file per finished task
+    levels/alpha_1.0/sigma_8.0/energy_16.025.parquet               one row per finished level
+
+Every file is written to a temporary name and renamed, so it is whole or absent.  A chunk file
+that cannot be read, has the wrong number of rows, or carries another task's or another
+setting's stamp is treated as missing and recomputed, never read as data.  Rerunning the same
+sweep computes only what is missing.  A store written with other settings is refused before
+anything is computed.  Read it with :func:`read_points` / :func:`read_levels`, or directly with
+``pandas.read_parquet``, ``pyarrow.dataset`` or ``dask.dataframe.read_parquet`` on
+``points/`` or ``levels/``: every column (α, σ, H0 included) is inside the files.
+
+**The paper's grid** (:func:`paper_grid`): α_i = 2^i, σ_j = 2^j, i, j ∈ {−4..4}, and per pair 170
+energies: 40 spread uniformly over [H1, H4) and 130 above H4 in unit steps.  The paper does not
+give them exactly; the energies it quotes for α = 1, σ = 8 (16.025 and 19.025) fit
+``H1 + 0.025 + k (H4 − H1)/40`` (k = 0..39) and ``H4 + 0.025 + k`` (k = 0..129), which we take.
+The offset keeps H1 itself out (its section is a single point) and every level off the critical
+energies H1..H4.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+import warnings
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import _validate
+from .config import get_profile
+from .indicators import INDICATORS, chaos_indicators
+from .model import DoublePendulum
+from .section import sample_section
+from .threshold import classify
+
+__all__ = [
+    "Level", "SweepSettings", "paper_energies", "paper_grid", "make_grid", "task_seed", "task_points",
+    "run_task", "Store", "run_sweep", "sweep_status", "read_points", "read_levels",
+    "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET",
+]
+
+PAPER_ALPHAS = tuple(2.0**i for i in range(-4, 5))
+PAPER_SIGMAS = tuple(2.0**j for j in range(-4, 5))
+ENERGY_OFFSET = 0.025
+_SCHEMA_VERSION = 1
+POINT_COLUMNS = ["alpha", "sigma", "energy", "chunk", "index", "theta1", "p1", "LD", "D", "R", "C", "S",
+                 "n_dirs", "energy_drift", "status", "nfev"]
+
+
+@dataclass(frozen=True, order=True)
+class Level:
+    """One energy level of one pendulum."""
+
+    alpha: float
+    sigma: float
+    energy: float
+
+    @property
+    def name(self) -> str:
+        return f"alpha_{self.alpha!r}/sigma_{self.sigma!r}/energy_{self.energy!r}"
+
+
+@dataclass(frozen=True)
+class SweepSettings:
+    """Everything that determines a sweep's numbers; a store holds one set of settings."""
+
+    tau: float = 700.0
+    rtol: float = 1e-8
+    atol: float = 1e-8
+    spacing: float = 1e-4
+    p: float = 0.5
+    mode: str = "paper"
+    angles: str = "wrapped"
+    n_points: int = 400
+    chunk_size: int = 50
+    seed: int = 0
+    profile: str = "book"
+
+    def __post_init__(self):
+        _validate.positive_scalar("tau", self.tau)
+        _validate.tolerance("rtol", self.rtol)
+        _validate.tolerance("atol", self.atol)
+        _validate.positive_scalar("spacing", self.spacing)
+        _validate.ld_exponent(self.p)
+        _validate.positive_int("n_points", self.n_points)
+        _validate.positive_int("chunk_size", self.chunk_size)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+
+    @classmethod
+    def from_profile(cls, profile=None, **overrides) -> "SweepSettings":
+        """Settings with the ensemble sizes of a profile (:mod:`ldpend.config`), overridable."""
+        prof = get_profile(profile)
+        base = {"n_points": prof.n_points, "chunk_size": prof.chunk_size, "profile": prof.name}
+        base.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**base)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    @property
+    def digest(self) -> str:
+        """Short hash of the settings, stamped on every file of the store."""
+        text = json.dumps(self.as_dict(), sort_keys=True)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    @property
+    def n_chunks(self) -> int:
+        return (self.n_points + self.chunk_size - 1) // self.chunk_size
+
+    def chunk_length(self, chunk: int) -> int:
+        return min(self.chunk_size, self.n_points - chunk * self.chunk_size)
+
+
+def paper_energies(pend: DoublePendulum, n_below: int = 40, n_above: int = 130,
+                   offset: float = ENERGY_OFFSET) -> np.ndarray:
+    """The paper's energy levels for one pendulum (module docstring): ``n_below`` in [H1, H4), ``n_above`` above."""
+    n_below = _validate.positive_int("n_below", n_below)
+    if isinstance(n_above, bool) or not isinstance(n_above, (int, np.integer)) or n_above < 0:
+        raise ValueError(f"n_above must be an integer >= 0, got {n_above!r}")
+    offset = _validate.positive_scalar("offset", offset)
+    h1, _, _, h4 = pend.critical_energies()
+    below = h1 + offset + np.arange(n_below) * (h4 - h1) / n_below
+    above = h4 + offset + np.arange(n_above, dtype=float)
+    return np.round(np.concatenate([below, above]), 12)
+
+
+def make_grid(alphas, sigmas, energies=None, *, n_below=40, n_above=130) -> list[Level]:
+    """All levels of a grid: every (α, σ) pair, with the paper's energies or the ones given.
+
+    ``energies``: None for :func:`paper_energies` of each pair, or a sequence used for every pair
+    (each must be above that pair's H1).
+    """
+    alphas = [float(_validate.positive_scalar("alpha", a)) for a in np.atleast_1d(alphas)]
+    sigmas = [float(_validate.positive_scalar("sigma", s)) for s in np.atleast_1d(sigmas)]
+    if not alphas or not sigmas:
+        raise ValueError("the grid is empty: give at least one alpha and one sigma")
+    levels = []
+    for a in alphas:
+        for s in sigmas:
+            pend = DoublePendulum(a, s)
+            if energies is None:
+                es = paper_energies(pend, n_below, n_above)
+            else:
+                es = np.atleast_1d(np.asarray(energies, dtype=float))
+                if es.size == 0:
+                    raise ValueError("the grid is empty: energies holds no value")
+                for e in es:
+                    pend.check_energy(float(e), name=f"energy (for alpha={a}, sigma={s})")
+            levels.extend(Level(a, s, float(e)) for e in es)
+    return sorted(set(levels))
+
+
+def paper_grid(n_below=40, n_above=130) -> list[Level]:
+    """The paper's full grid: 81 (α, σ) pairs × 170 energies = 13,770 levels."""
+    return make_grid(PAPER_ALPHAS, PAPER_SIGMAS, None, n_below=n_below, n_above=n_above)
+
+
+def task_seed(seed: int, level: Level, chunk: int) -> int:
+    """The seed of one task's points, derived from (seed, α, σ, H0, chunk) by ``SeedSequence``."""
+    bits = np.array([level.alpha, level.sigma, level.energy], dtype=np.float64).view(np.uint64)
+    words = [int(seed), *(int(b) for b in bits), int(chunk), _SCHEMA_VERSION]
+    state = np.random.SeedSequence(words).generate_state(2, dtype=np.uint32)
+    return int(state[0]) << 32 | int(state[1])
+
+
+def task_points(settings: SweepSettings, level: Level, chunk: int) -> np.ndarray:
+    """The (theta1, p1) points of one task, shape (m, 2)."""
+    pend = DoublePendulum(level.alpha, level.sigma)
+    return sample_section(pend, level.energy, settings.chunk_length(chunk), task_seed(settings.seed, level, chunk))
+
+
+def run_task(settings: SweepSettings, level: Level, chunk: int) -> pd.DataFrame:
+    """Compute one task (on a worker): the indicators of its points, one row per point."""
+    import numba
+
+    numba.set_num_threads(1)  # one task per worker process and core
+    t0 = time.perf_counter()
+    pend = DoublePendulum(level.alpha, level.sigma)
+    pts = task_points(settings, level, chunk)
+    df = chaos_indicators(pend, level.energy, pts[:, 0], pts[:, 1], tau=settings.tau, spacing=settings.spacing,
+                          rtol=settings.rtol, atol=settings.atol, p=settings.p, mode=settings.mode,
+                          angles=settings.angles)
+    df.insert(0, "index", np.arange(len(df), dtype=np.int64) + chunk * settings.chunk_size)
+    df.insert(0, "chunk", np.int64(chunk))
+    df.insert(0, "energy", level.energy)
+    df.insert(0, "sigma", level.sigma)
+    df.insert(0, "alpha", level.alpha)
+    df = df[POINT_COLUMNS].reset_index(drop=True)
+    df.attrs = {"seconds": time.perf_counter() - t0}
+    return df
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                             capture_output=True, text=True, timeout=5)
+        return out.stdout.strip() if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def _provenance() -> dict:
+    import numba
+
+    from . import __version__
+
+    return {"ldpend": __version__, "git_commit": _git_commit(), "python": platform.python_version(),
+            "numba": numba.__version__, "numpy": np.__version__, "machine": platform.machine(),
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+
+
+class Store:
+    """A sweep's results on disk (layout in the module docstring)."""
+
+    def __init__(self, path, settings: SweepSettings):
+        self.path = Path(path)
+        self.settings = settings
+
+    # -- opening ------------------------------------------------------------------
+    @classmethod
+    def open(cls, path, settings: SweepSettings | None = None, *, create: bool = True) -> "Store":
+        """Open a store; create it for ``settings`` if absent; refuse other settings."""
+        path = Path(path)
+        manifest = path / "manifest.json"
+        if manifest.exists():
+            try:
+                meta = json.loads(manifest.read_text())
+                stored = SweepSettings(**meta["settings"])
+            except (ValueError, KeyError, TypeError) as exc:
+                raise ValueError(f"{str(manifest)!r} is not a valid ldpend sweep manifest: {exc}") from None
+            if settings is not None and stored != settings:
+                diff = {k: (v, getattr(settings, k)) for k, v in stored.as_dict().items()
+                        if getattr(settings, k) != v}
+                raise ValueError(f"the store {str(path)!r} was written with other settings "
+                                 f"(stored, requested): {diff}; use another store")
+            return cls(path, stored)
+        if settings is None or not create:
+            raise ValueError(f"no sweep store at {str(path)!r} (no manifest.json)")
+        if path.exists() and any(path.iterdir()):
+            raise ValueError(f"{str(path)!r} exists, is not empty and is not a sweep store; use another path")
+        path.mkdir(parents=True, exist_ok=True)
+        store = cls(path, settings)
+        store._write_manifest({"schema": _SCHEMA_VERSION, "settings": settings.as_dict(), "digest": settings.digest,
+                               "provenance": _provenance(), "grids": []})
+        return store
+
+    def _write_manifest(self, meta: dict):
+        tmp = self.path / "manifest.json.tmp"
+        tmp.write_text(json.dumps(meta, indent=1))
+        os.replace(tmp, self.path / "manifest.json")
+
+    @property
+    def manifest(self) -> dict:
+        return json.loads((self.path / "manifest.json").read_text())
+
+    def record_grid(self, levels: list[Level]):
+        """Remember the levels requested (for ``--status``), with this run's provenance."""
+        meta = self.manifest
+        entry = sorted([lv.alpha, lv.sigma, lv.energy] for lv in levels)
+        if entry not in [g["levels"] for g in meta["grids"]]:
+            meta["grids"].append({"levels": entry, "provenance": _provenance()})
+            self._write_manifest(meta)
+
+    def requested_levels(self) -> list[Level]:
+        return sorted({Level(*x) for g in self.manifest["grids"] for x in g["levels"]})
+
+    # -- files --------------------------------------------------------------------
+    def chunk_path(self, level: Level, chunk: int) -> Path:
+        return self.path / "points" / level.name / f"chunk_{chunk:05d}.parquet"
+
+    def level_path(self, level: Level) -> Path:
+        return self.path / "levels" / f"{level.name}.parquet"
+
+    def _stamp(self, level: Level, chunk: int | None) -> bytes:
+        return json.dumps({"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "chunk": chunk,
+                           "digest": self.settings.digest}, sort_keys=True).encode()
+
+    def _write(self, df: pd.DataFrame, path: Path, stamp: bytes, extra: dict | None = None):
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        table = pa.Table.from_pandas(df, preserve_index=False)
+        meta = dict(table.schema.metadata or {})
+        meta[b"ldpend_task"] = stamp
+        meta[b"ldpend_settings"] = json.dumps(self.settings.as_dict(), sort_keys=True).encode()
+        for k, v in (extra or {}).items():
+            meta[k.encode()] = json.dumps(v).encode()
+        table = table.replace_schema_metadata(meta)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".tmp")
+        pq.write_table(table, tmp)
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+
+    def _read_valid(self, path: Path, stamp: bytes, n_rows: int | None) -> pd.DataFrame | None:
+        import pyarrow.parquet as pq
+
+        if not path.exists():
+            return None
+        try:
+            table = pq.read_table(path)
+        except Exception:  # truncated, corrupt, not parquet: recompute
+            return None
+        if (table.schema.metadata or {}).get(b"ldpend_task") != stamp:
+            return None
+        if n_rows is not None and table.num_rows != n_rows:
+            return None
+        return table.to_pandas()
+
+    def read_chunk(self, level: Level, chunk: int) -> pd.DataFrame | None:
+        """The rows of a finished task, or None if absent or invalid."""
+        return self._read_valid(self.chunk_path(level, chunk), self._stamp(level, chunk),
+                                self.settings.chunk_length(chunk))
+
+    def chunk_done(self, level: Level, chunk: int) -> bool:
+        return self.read_chunk(level, chunk) is not None
+
+    def write_chunk(self, level: Level, chunk: int, df: pd.DataFrame, seconds: float = math.nan):
+        self._write(df, self.chunk_path(level, chunk), self._stamp(level, chunk),
+                    {"ldpend_provenance": _provenance(), "ldpend_seconds": seconds})
+
+    def level_done(self, level: Level) -> bool:
+        return self._read_valid(self.level_path(level), self._stamp(level, None), 1) is not None
+
+    def summarize_level(self, level: Level, seconds: float = math.nan) -> pd.DataFrame:
+        """Classify a finished level with each indicator's own threshold and write its summary row."""
+        parts = [self.read_chunk(level, c) for c in range(self.settings.n_chunks)]
+        if any(p is None for p in parts):
+            raise ValueError(f"level {level} is not finished")
+        table = pd.concat(parts, ignore_index=True)
+        table.attrs["spacing"] = self.settings.spacing
+        res = classify(table, spacing=self.settings.spacing)
+        row = {"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "n_points": len(table),
+               "n_failed": int((table["status"] != 0).sum()), "nfev": int(table["nfev"].sum()),
+               "seconds": seconds}
+        for name in INDICATORS:
+            th = res.thresholds[name]
+            row[f"fraction_{name}"] = res.fractions[name]
+            row[f"threshold_{name}"] = th.threshold
+            row[f"log10_threshold_{name}"] = th.log10_threshold
+            row[f"modality_{name}"] = th.modality
+        df = pd.DataFrame([row])
+        self._write(df, self.level_path(level), self._stamp(level, None))
+        return df
+
+    def chunk_seconds(self, level: Level) -> float:
+        import pyarrow.parquet as pq
+
+        total = 0.0
+        for c in range(self.settings.n_chunks):
+            meta = pq.read_schema(self.chunk_path(level, c)).metadata or {}
+            total += float(json.loads(meta.get(b"ldpend_seconds", b"NaN")))
+        return total
+
+
+def _client(scheduler, n_workers):
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        return Client(scheduler), None
+    n = n_workers or os.cpu_count() or 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=40)
+    return Client(cluster), cluster
+
+
+def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", scheduler=None, n_workers=None,
+              progress=True, log=None) -> pd.DataFrame:
+    """Run (or resume) a sweep over ``levels`` into the store at ``path``; return the level summaries.
+
+    Parameters
+    ----------
+    path : str or Path
+        The store directory (created if absent; refused if written with other settings).
+    levels : list of Level
+        From :func:`make_grid` or :func:`paper_grid`.
+    settings : SweepSettings
+    executor : {"dask", "serial"}
+        Dask (a local cluster unless ``scheduler`` is given) or this process.
+    scheduler : str, optional
+        Address of a running Dask scheduler.
+    n_workers : int, optional
+        Workers of the local cluster (default: one per core).
+    progress : bool
+        Progress bar (points done, time left) on stderr.
+    log : callable, optional
+        Receives one-line messages (default: print to stderr).
+    """
+    from tqdm.auto import tqdm
+
+    say = log or (lambda msg: print(msg, file=sys.stderr))
+    if executor not in ("dask", "serial"):
+        raise ValueError(f"executor must be 'dask' or 'serial', got {executor!r}")
+    levels = sorted(set(levels))
+    if not levels:
+        raise ValueError("the grid is empty: nothing to sweep")
+    for lv in levels:
+        DoublePendulum(lv.alpha, lv.sigma).check_energy(lv.energy)
+    store = Store.open(path, settings)
+    store.record_grid(levels)
+    todo = [(lv, c) for lv in levels for c in range(settings.n_chunks) if not store.chunk_done(lv, c)]
+    remaining = {lv: sum(1 for l2, _ in todo if l2 == lv) for lv in levels}
+    n_total = len(levels) * settings.n_points
+    n_todo = sum(settings.chunk_length(c) for _, c in todo)
+    say(f"sweep {store.path}: {len(levels)} levels x {settings.n_points} points; "
+        f"{n_total - n_todo} points already stored, {n_todo} to compute in {len(todo)} tasks")
+
+    def finish_level(lv):
+        if not store.level_done(lv):
+            store.summarize_level(lv, store.chunk_seconds(lv))
+
+    bar = tqdm(total=n_total, initial=n_total - n_todo, unit="pt", desc="sweep", disable=not progress,
+               file=sys.stderr, smoothing=0.05)
+
+    def done(lv, c, df):
+        store.write_chunk(lv, c, df, df.attrs.get("seconds", math.nan))
+        remaining[lv] -= 1
+        bar.update(len(df))
+        if remaining[lv] == 0:
+            finish_level(lv)
+
+    try:
+        if todo and executor == "serial":
+            for lv, c in todo:
+                done(lv, c, run_task(settings, lv, c))
+        elif todo:
+            from distributed import as_completed
+
+            client, cluster = _client(scheduler, n_workers)
+            try:
+                link = getattr(client, "dashboard_link", None)
+                if link:
+                    say(f"Dask dashboard: {link}")
+                futures = {client.submit(run_task, settings, lv, c, pure=False, key=f"ldpend-{lv.name}-{c}"): (lv, c)
+                           for lv, c in todo}
+                for fut in as_completed(futures):
+                    lv, c = futures[fut]
+                    done(lv, c, fut.result())
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+    finally:
+        bar.close()
+    for lv in levels:  # levels finished in an earlier run whose summary was not written
+        if remaining[lv] == 0:
+            finish_level(lv)
+    return read_levels(store.path)
+
+
+def read_points(path) -> pd.DataFrame:
+    """Every stored point of a store, one row per point (all columns, α, σ, H0 included)."""
+    return _read_dir(Path(path) / "points", POINT_COLUMNS, ["alpha", "sigma", "energy", "index"])
+
+
+def read_levels(path) -> pd.DataFrame:
+    """The per-level summaries of a store: thresholds, modality and chaotic fraction per indicator."""
+    return _read_dir(Path(path) / "levels", None, ["alpha", "sigma", "energy"])
+
+
+def _read_dir(folder: Path, columns, order) -> pd.DataFrame:
+    files = sorted(folder.rglob("*.parquet")) if folder.exists() else []
+    if not files:
+        return pd.DataFrame(columns=columns or order)
+    df = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+    return df.sort_values(order, kind="stable").reset_index(drop=True)
+
+
+def sweep_status(path) -> pd.DataFrame:
+    """What is done and what remains, per (α, σ), for the levels ever requested of a store."""
+    store = Store.open(path, None, create=False)
+    rows = {}
+    for lv in store.requested_levels():
+        r = rows.setdefault((lv.alpha, lv.sigma), {"alpha": lv.alpha, "sigma": lv.sigma, "levels": 0,
+                                                    "levels_done": 0, "chunks": 0, "chunks_done": 0})
+        r["levels"] += 1
+        r["levels_done"] += store.level_done(lv)
+        r["chunks"] += store.settings.n_chunks
+        r["chunks_done"] += sum(store.chunk_done(lv, c) for c in range(store.settings.n_chunks))
+    return pd.DataFrame(list(rows.values()), columns=["alpha", "sigma", "levels", "levels_done", "chunks",
+                                                      "chunks_done"])

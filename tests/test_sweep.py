@@ -1,0 +1,184 @@
+"""Sweeps: grids, deterministic tasks, Dask execution, the resumable store."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import ldpend as L
+from ldpend import sweep as S
+
+SETTINGS = S.SweepSettings(tau=60.0, n_points=12, chunk_size=2, profile="test")
+LEVELS = S.make_grid([1.0], [1.0, 8.0], [5.0])
+
+
+def _contents(path):
+    """Everything a store holds, as data (file names, rows and summaries)."""
+    files = sorted(str(p.relative_to(path)) for p in path.rglob("*.parquet"))
+    return files, S.read_points(path), S.read_levels(path).drop(columns=["seconds"])
+
+
+def _assert_same_store(a, b):
+    fa, pa, la = _contents(a)
+    fb, pb, lb = _contents(b)
+    assert fa == fb
+    pd.testing.assert_frame_equal(pa, pb)
+    pd.testing.assert_frame_equal(la, lb)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ref") / "store"
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=lambda m: None)
+    return path
+
+
+def test_paper_energies_and_grid():
+    pend = L.DoublePendulum(1.0, 8.0)
+    e = S.paper_energies(pend)
+    h1, _, _, h4 = pend.critical_energies()
+    assert e.size == 170 and np.all(np.diff(e) > 0)
+    assert e[0] == pytest.approx(h1 + 0.025) and e[39] < h4 < e[40]
+    assert np.sum(e < h4) == 40 and np.allclose(np.diff(e[40:]), 1.0)
+    assert 16.025 in e and 19.025 in e  # the energies the paper quotes for figure 6
+    assert not np.any(np.isin(e, pend.critical_energies()))
+    grid = S.paper_grid()
+    assert len(grid) == 81 * 170
+    assert {lv.alpha for lv in grid} == set(S.PAPER_ALPHAS)
+
+
+def test_bad_grids_and_settings():
+    with pytest.raises(ValueError, match="empty"):
+        S.make_grid([], [1.0])
+    with pytest.raises(ValueError, match="alpha"):
+        S.make_grid([-1.0], [1.0])
+    with pytest.raises(ValueError, match="energy .*alpha=1.0, sigma=8.0"):
+        S.make_grid([1.0], [8.0], [-20.0])
+    with pytest.raises(ValueError, match="empty"):
+        S.make_grid([1.0], [8.0], [])
+    with pytest.raises(ValueError, match="tau"):
+        S.SweepSettings(tau=0.0)
+    with pytest.raises(ValueError, match="n_points"):
+        S.SweepSettings(n_points=0)
+    with pytest.raises(ValueError, match="seed"):
+        S.SweepSettings(seed=-1)
+    with pytest.raises(ValueError, match="profile"):
+        S.SweepSettings.from_profile("huge")
+
+
+def test_tasks_are_deterministic_and_distinct():
+    lv = LEVELS[0]
+    a = S.task_points(SETTINGS, lv, 3)
+    np.testing.assert_array_equal(a, S.task_points(SETTINGS, lv, 3))
+    assert not np.array_equal(a, S.task_points(SETTINGS, lv, 4))
+    assert S.task_seed(0, lv, 0) != S.task_seed(1, lv, 0)
+    assert S.task_seed(0, lv, 0) != S.task_seed(0, S.Level(lv.alpha, lv.sigma, lv.energy + 1e-12), 0)
+    assert SETTINGS.n_chunks == 6 and SETTINGS.chunk_length(5) == 2
+    odd = S.SweepSettings(n_points=7, chunk_size=3)
+    assert odd.n_chunks == 3 and odd.chunk_length(2) == 1
+
+
+def test_store_contents_and_readers(reference):
+    pts = S.read_points(reference)
+    assert len(pts) == len(LEVELS) * SETTINGS.n_points
+    assert list(pts.columns) == S.POINT_COLUMNS
+    assert (pts["status"] == 0).all()
+    levels = S.read_levels(reference)
+    assert len(levels) == len(LEVELS)
+    for name in L.INDICATORS:
+        assert levels[f"fraction_{name}"].between(0, 1).all()
+        assert set(levels[f"modality_{name}"]) <= {0, 1, 2}
+    # the level summary is the classification of the stored points
+    lv = LEVELS[0]
+    table = pts[(pts.alpha == lv.alpha) & (pts.sigma == lv.sigma) & (pts.energy == lv.energy)]
+    res = L.classify(table.reset_index(drop=True), spacing=SETTINGS.spacing)
+    assert levels.iloc[0]["fraction_S"] == res.fractions["S"]
+    # readable by pyarrow and Dask as well as pandas
+    import dask.dataframe as dd
+    import pyarrow.dataset as ds
+
+    assert ds.dataset(reference / "points", format="parquet").to_table().num_rows == len(pts)
+    assert len(dd.read_parquet(str(reference / "points" / "**" / "*.parquet")).compute()) == len(pts)
+    manifest = S.Store.open(reference).manifest
+    assert manifest["settings"] == SETTINGS.as_dict()
+    assert {"ldpend", "git_commit", "numba"} <= set(manifest["provenance"])
+    status = S.sweep_status(reference)
+    assert status["chunks_done"].sum() == status["chunks"].sum() == 12
+
+
+def test_dask_cluster_gives_the_same_store(reference, tmp_path):
+    path = tmp_path / "dask"
+    messages = []
+    S.run_sweep(path, LEVELS, SETTINGS, executor="dask", n_workers=2, progress=False, log=messages.append)
+    _assert_same_store(reference, path)
+    assert any("12 tasks" in m for m in messages)
+
+
+def test_rerun_computes_only_what_is_missing_and_repairs_corrupt_files(reference, tmp_path):
+    path = tmp_path / "store"
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=lambda m: None)
+    messages = []
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
+    assert "0 to compute in 0 tasks" in messages[0]
+    chunk = S.Store(path, SETTINGS).chunk_path(LEVELS[1], 2)
+    data = chunk.read_bytes()
+    chunk.write_bytes(data[: len(data) // 2])  # a torn file
+    level_file = S.Store(path, SETTINGS).level_path(LEVELS[1])
+    level_file.write_bytes(b"not parquet")
+    messages = []
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
+    assert "2 to compute in 1 tasks" in messages[0]
+    _assert_same_store(reference, path)
+
+
+def test_other_settings_are_refused_and_nothing_is_touched(reference, tmp_path):
+    before = {p: p.stat().st_mtime_ns for p in reference.rglob("*")}
+    other = S.SweepSettings(tau=61.0, n_points=12, chunk_size=2, profile="test")
+    with pytest.raises(ValueError, match="other settings"):
+        S.run_sweep(reference, LEVELS, other, executor="serial", progress=False)
+    assert {p: p.stat().st_mtime_ns for p in reference.rglob("*")} == before
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not a sweep store"):
+        S.run_sweep(junk, LEVELS, SETTINGS, executor="serial", progress=False)
+
+
+def test_sigkill_then_resume_gives_the_uninterrupted_store(reference, tmp_path):
+    """Kill a Dask sweep (driver and workers) with SIGKILL part-way; rerunning it completes the store."""
+    path = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "ldpend.cli", "sweep", "--store", str(path), "--alpha", "1", "--sigma", "1", "8",
+           "--energies", "5", "--tau", "60", "--n-points", "12", "--chunk-size", "2", "--profile", "test",
+           "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 120
+    n_done = 0
+    while time.time() < deadline and proc.poll() is None:
+        n_done = len(list(path.rglob("chunk_*.parquet"))) if path.exists() else 0
+        if n_done >= 2:
+            break
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert 2 <= n_done < 12, f"the sweep was not caught part-way ({n_done} of 12 chunks)"
+    rc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert rc.returncode == 0, rc.stderr
+    _assert_same_store(reference, path)  # a torn *.tmp left by the kill is never read as data
+
+
+def test_cli_status_and_errors(reference, capsys):
+    from ldpend.cli import main
+
+    assert main(["sweep", "--store", str(reference), "--status"]) == 0
+    out = capsys.readouterr().out
+    assert "12 of 12 tasks done" in out
+    assert main(["sweep", "--store", str(reference), "--alpha", "1"]) == 2
+    assert "--sigma" in capsys.readouterr().err
+    assert main(["sweep", "--store", str(reference) + "-none", "--status"]) == 2
+    assert "no sweep store" in capsys.readouterr().err
