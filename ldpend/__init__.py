@@ -14,6 +14,8 @@ lagrangian_descriptor     forward LD of states (section 3)
 chaos_indicators          LD, D, R, C, S for points of Σ(H0)
 histogram_threshold       the adaptive histogram threshold
 classify                  chaotic / regular per indicator, chaotic fractions
+sali                      SALI classification (the classical indicator the LD indicators are checked against)
+sweep                     the module of grids, Dask execution and the resumable results store
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version
@@ -23,7 +25,9 @@ from .indicators import INDICATORS, chaos_indicators, indicators_from_ld
 from .integrate import IntegrationError
 from .model import DoublePendulum, Equilibrium
 from .section import neighbours, on_section, poincare_section, sample_section, section_state, section_theta1_max
+from .sali import sali, sali_history
 from .threshold import Classification, ThresholdResult, chaotic_fraction, classify, histogram_threshold
+from . import sweep  # noqa: E402  (a module: ldpend.sweep.run_sweep, ...)
 
 try:
     __version__ = _version("ldpend")
@@ -34,5 +38,5 @@ __all__ = [
     "DoublePendulum", "Equilibrium", "section_state", "sample_section", "neighbours", "on_section",
     "section_theta1_max", "poincare_section", "lagrangian_descriptor", "LD_MODES", "chaos_indicators",
     "indicators_from_ld", "INDICATORS", "histogram_threshold", "ThresholdResult", "classify",
-    "Classification", "chaotic_fraction", "IntegrationError", "__version__",
+    "Classification", "chaotic_fraction", "IntegrationError", "sali", "sali_history", "sweep", "__version__",
 ]

@@ -5,6 +5,7 @@
 ``ldpend info``        critical energies and equilibria of a pendulum.
 ``ldpend poincare``    Poincaré section crossings of orbits started at given points.
 ``ldpend sweep``       chaotic fractions over a grid of (α, σ, H0), on Dask, into a resumable store.
+``ldpend sali``        SALI classification of points of Σ(H0) (the classical check of the LD indicators).
 
 Run ``ldpend COMMAND --help`` for the options of each.
 """
@@ -26,8 +27,7 @@ from . import _validate
 __all__ = ["main"]
 
 _RESULT_COLUMNS = ["theta1", "p1", "LD", "D", "R", "C", "S", "n_dirs", "energy_drift", "status", "nfev"]
-# The partial file ends every row with a marker column: a row torn by a crash lacks it and is dropped.
-_PARTIAL_COLUMNS = _RESULT_COLUMNS + ["complete"]
+
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):
@@ -111,6 +111,30 @@ def _parser():
     ps.add_argument("--rtol", type=_float("rtol"), default=1e-10, help="relative (= absolute) tolerance")
     ps.add_argument("--out", type=Path, required=True, help="output CSV file")
 
+    sa = sub.add_parser(
+        "sali", formatter_class=_Formatter, help="SALI classification of points of the Poincaré section",
+        description="Integrate each orbit with two deviation vectors (variational equations, the paper's "
+                    "Jacobian) and classify it as chaotic when SALI falls below --threshold before --t-final "
+                    "(ldpend.sali). Writes one CSV row per point: theta1, p1, SALI (smallest value), SALI_last, "
+                    "t_cross, chaotic, mlce (maximal Lyapunov exponent estimate), status, nfev; rows are "
+                    "appended to OUT.partial.csv as they are computed, and a rerun resumes from there.",
+    )
+    _add_model(sa)
+    sa.add_argument("--energy", type=_float("energy"), required=True, help="energy H0 of the section (> H1)")
+    src = sa.add_mutually_exclusive_group(required=True)
+    src.add_argument("--n", type=int, help="number of random points, uniform over Σ(H0) with θ1 in [0, π]")
+    src.add_argument("--points", type=Path, help="CSV file with columns theta1, p1")
+    sa.add_argument("--seed", type=int, default=None, help="seed of the random points (required with --n)")
+    sa.add_argument("--t-final", type=_float("t-final"), default=5000.0, help="longest integration time")
+    sa.add_argument("--threshold", type=_float("threshold"), default=1e-8, help="SALI below this is chaotic")
+    sa.add_argument("--renorm-interval", type=_float("renorm-interval"), default=1.0,
+                    help="time between renormalisations of the deviation vectors")
+    sa.add_argument("--rtol", type=_float("rtol"), default=1e-9, help="relative tolerance")
+    sa.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
+    sa.add_argument("--chunk", type=int, default=None, help="points per batch written to the partial file")
+    sa.add_argument("--out", type=Path, required=True, help="output CSV file")
+    sa.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
+
     sw = sub.add_parser(
         "sweep", formatter_class=_Formatter, help="chaotic fractions over a grid of (α, σ, H0)",
         description="Compute LD indicators for n points per energy level over a grid of (α, σ, H0) and, per "
@@ -163,24 +187,93 @@ def _read_points(path: Path):
     return df["theta1"].to_numpy(float), df["p1"].to_numpy(float)
 
 
-def _typed(df: pd.DataFrame) -> pd.DataFrame:
-    """Integer columns back to int64 (a torn row read as NaN makes pandas widen them to float)."""
-    df = df.copy()
-    for col in ("n_dirs", "status", "nfev", "complete"):
-        if col in df.columns:
-            df[col] = df[col].astype(np.int64)
-    return df
-
-
 def _atomic_write_csv(df: pd.DataFrame, path: Path):
     tmp = path.with_name(path.name + ".tmp")
     df.to_csv(tmp, index=False)
     os.replace(tmp, path)
 
 
-def _cmd_indicators(args):
+def _section_points(args, pend, energy):
+    """The points of --n/--seed or --points, all checked to lie on the section before any work."""
+    import ldpend as L
+
+    if args.n is not None:
+        if args.seed is None:
+            raise ValueError("--seed is required with --n (so that the points can be reproduced)")
+        pts = L.sample_section(pend, energy, args.n, args.seed)
+        return pts[:, 0], pts[:, 1]
+    theta1, p1 = _read_points(args.points)
+    L.section_state(pend, energy, theta1, p1)
+    return theta1, p1
+
+
+def _run_resumable(out: Path, settings: dict, theta1, p1, columns, int_columns, compute, chunk, progress, desc):
+    """Compute rows chunk by chunk, appending each to OUT.partial.csv; resume from it; return all rows.
+
+    ``compute(theta1, p1)`` returns a DataFrame with ``columns``.  The partial file carries a marker
+    column so that a row torn by a crash is dropped; its settings live in OUT.partial.json, and a
+    partial file written with other settings or for other points is refused, never mixed in.
+    """
     from tqdm.auto import tqdm
 
+    if out.parent and not out.parent.exists():
+        raise ValueError(f"--out: directory {str(out.parent)!r} does not exist")
+    partial = out.with_name(out.name + ".partial.csv")
+    meta = out.with_name(out.name + ".partial.json")
+    all_columns = list(columns) + ["complete"]
+
+    def typed(df):
+        df = df.copy()
+        for col in list(int_columns) + ["complete"]:
+            df[col] = df[col].astype(np.int64)
+        return df
+
+    done = pd.DataFrame(columns=all_columns)
+    if partial.exists():
+        old = json.loads(meta.read_text()) if meta.exists() else None
+        if old != settings:
+            raise ValueError(f"{str(partial)!r} was written with other settings ({old}); remove it or use another --out")
+        try:
+            done = pd.read_csv(partial)
+        except (pd.errors.EmptyDataError, pd.errors.ParserError):
+            done = pd.DataFrame(columns=all_columns)
+        if list(done.columns) != all_columns:
+            raise ValueError(f"{str(partial)!r} is not an ldpend partial file; remove it or use another --out")
+        done = typed(done[done["complete"] == 1])
+        k = len(done)
+        if k > theta1.size or not (np.allclose(done["theta1"], theta1[:k], rtol=0, atol=1e-12)
+                                   and np.allclose(done["p1"], p1[:k], rtol=0, atol=1e-12)):
+            raise ValueError(f"{str(partial)!r} does not match the requested points; remove it or use another --out")
+        _atomic_write_csv(done, partial)
+        if k:
+            print(f"resuming: {k} of {theta1.size} points already in {partial}", file=sys.stderr)
+    else:
+        meta.write_text(json.dumps(settings))
+        _atomic_write_csv(done, partial)
+    start = len(done)
+    bar = tqdm(total=theta1.size, initial=start, desc=desc, unit="pt", disable=not progress, file=sys.stderr)
+    for i in range(start, theta1.size, chunk):
+        sl = slice(i, min(theta1.size, i + chunk))
+        df = compute(theta1[sl], p1[sl])[list(columns)].assign(complete=1)
+        with open(partial, "a") as fh:
+            df.to_csv(fh, header=False, index=False, float_format="%.17g")
+            fh.flush()
+            os.fsync(fh.fileno())
+        bar.update(len(df))
+    bar.close()
+    table = typed(pd.read_csv(partial))[list(columns)]
+    return table, (partial, meta)
+
+
+def _default_chunk(args, per_thread):
+    import numba
+
+    if args.chunk is not None:
+        return _validate.positive_int("chunk", args.chunk)
+    return max(8, per_thread * numba.get_num_threads())
+
+
+def _cmd_indicators(args):
     import ldpend as L
 
     pend = L.DoublePendulum(args.alpha, args.sigma)
@@ -192,80 +285,72 @@ def _cmd_indicators(args):
     _validate.tolerance("atol", atol)
     _validate.positive_scalar("spacing", args.spacing)
     _validate.ld_exponent(args.p)
-    if args.chunk is not None:
-        _validate.positive_int("chunk", args.chunk)
-    if args.n is not None:
-        if args.seed is None:
-            raise ValueError("--seed is required with --n (so that the points can be reproduced)")
-        pts = L.sample_section(pend, energy, args.n, args.seed)
-        theta1, p1 = pts[:, 0], pts[:, 1]
-    else:
-        theta1, p1 = _read_points(args.points)
-        L.section_state(pend, energy, theta1, p1)  # every point must be on the section: fail before work
-    settings = {"alpha": pend.alpha, "sigma": pend.sigma, "energy": energy, "tau": args.tau, "rtol": args.rtol,
-                "atol": atol, "spacing": args.spacing, "p": args.p, "angles": args.angles, "mode": "paper",
-                "n_points": int(theta1.size), "ldpend": L.__version__}
-    out = args.out
-    if out.parent and not out.parent.exists():
-        raise ValueError(f"--out: directory {str(out.parent)!r} does not exist")
-    partial = out.with_name(out.name + ".partial.csv")
-    meta = out.with_name(out.name + ".partial.json")
-    done = pd.DataFrame(columns=_PARTIAL_COLUMNS)
-    if partial.exists():
-        old = json.loads(meta.read_text()) if meta.exists() else None
-        if old != settings:
-            raise ValueError(f"{str(partial)!r} was written with other settings ({old}); remove it or use another --out")
-        try:
-            done = pd.read_csv(partial)
-        except (pd.errors.EmptyDataError, pd.errors.ParserError):
-            done = pd.DataFrame(columns=_PARTIAL_COLUMNS)
-        # keep only complete rows that match the requested points in order (a torn last line is dropped)
-        if list(done.columns) != _PARTIAL_COLUMNS:
-            raise ValueError(f"{str(partial)!r} is not an ldpend partial file; remove it or use another --out")
-        done = _typed(done[done["complete"] == 1])
-        k = len(done)
-        if k > theta1.size or not (np.allclose(done["theta1"], theta1[:k], rtol=0, atol=1e-12)
-                                   and np.allclose(done["p1"], p1[:k], rtol=0, atol=1e-12)):
-            raise ValueError(f"{str(partial)!r} does not match the requested points; remove it or use another --out")
-        _atomic_write_csv(done, partial)
-        if k:
-            print(f"resuming: {k} of {theta1.size} points already in {partial}", file=sys.stderr)
-    else:
-        meta.write_text(json.dumps(settings))
-        _atomic_write_csv(done, partial)
-    import numba
+    chunk = _default_chunk(args, 16)
+    theta1, p1 = _section_points(args, pend, energy)
+    settings = {"command": "indicators", "alpha": pend.alpha, "sigma": pend.sigma, "energy": energy,
+                "tau": args.tau, "rtol": args.rtol, "atol": atol, "spacing": args.spacing, "p": args.p,
+                "angles": args.angles, "mode": "paper", "n_points": int(theta1.size), "ldpend": L.__version__}
 
-    chunk = args.chunk or max(8, 16 * numba.get_num_threads())
-    start = len(done)
-    bar = tqdm(total=theta1.size, initial=start, desc=f"H0={energy:g}", unit="pt", disable=args.no_progress,
-               file=sys.stderr)
-    for i in range(start, theta1.size, chunk):
-        sl = slice(i, min(theta1.size, i + chunk))
-        df = L.chaos_indicators(pend, energy, theta1[sl], p1[sl], tau=args.tau, spacing=args.spacing,
-                                rtol=args.rtol, atol=atol, p=args.p, angles=args.angles)
-        df = df[_RESULT_COLUMNS].assign(complete=1)
-        with open(partial, "a") as fh:
-            df.to_csv(fh, header=False, index=False, float_format="%.17g")
-            fh.flush()
-            os.fsync(fh.fileno())
-        bar.update(len(df))
-    bar.close()
-    table = _typed(pd.read_csv(partial))[_RESULT_COLUMNS]
+    def compute(t, p):
+        return L.chaos_indicators(pend, energy, t, p, tau=args.tau, spacing=args.spacing, rtol=args.rtol,
+                                  atol=atol, p=args.p, angles=args.angles)
+
+    table, partial_files = _run_resumable(args.out, settings, theta1, p1, _RESULT_COLUMNS,
+                                          ["n_dirs", "status", "nfev"], compute, chunk, not args.no_progress,
+                                          f"H0={energy:g}")
     table.attrs.update(settings)
     res = L.classify(table, spacing=args.spacing)
     cols = ["theta1", "p1", "LD", "D", "R", "C", "S"] + [f"chaotic_{x}" for x in L.INDICATORS] + \
            ["n_dirs", "energy_drift", "status", "nfev"]
-    _atomic_write_csv(res.table[cols], out)
-    partial.unlink()
-    meta.unlink()
+    _atomic_write_csv(res.table[cols], args.out)
+    for f in partial_files:
+        f.unlink()
     n_failed = int((table["status"] != 0).sum())
-    print(f"wrote {len(table)} points to {out}" + (f" ({n_failed} failed integrations, unclassified)" if n_failed else ""))
+    print(f"wrote {len(table)} points to {args.out}"
+          + (f" ({n_failed} failed integrations, unclassified)" if n_failed else ""))
     summary = res.summary()
     print(f"chaotic fraction at alpha={pend.alpha:g}, sigma={pend.sigma:g}, H0={energy:g} "
           f"(tau={args.tau:g}, rtol={args.rtol:g}, spacing={args.spacing:g}):")
     for name, row in summary.iterrows():
         how = {2: "two peaks", 1: f"one peak, {row['single_peak']}", 0: "nothing to classify"}[int(row["modality"])]
         print(f"  {name}: {row['chaotic_fraction']:.4f}   threshold log10 = {row['log10_threshold']:.3f} ({how})")
+    return 0
+
+
+_SALI_COLUMNS = ["theta1", "p1", "SALI", "SALI_last", "t_cross", "chaotic", "mlce", "status", "nfev"]
+
+
+def _cmd_sali(args):
+    import ldpend as L
+    from ldpend.sali import sali
+
+    pend = L.DoublePendulum(args.alpha, args.sigma)
+    energy = pend.check_energy(args.energy)
+    atol = args.rtol if args.atol is None else args.atol
+    _validate.positive_scalar("t-final", args.t_final)
+    _validate.tolerance("rtol", args.rtol)
+    _validate.tolerance("atol", atol)
+    chunk = _default_chunk(args, 4)
+    theta1, p1 = _section_points(args, pend, energy)
+    settings = {"command": "sali", "alpha": pend.alpha, "sigma": pend.sigma, "energy": energy,
+                "t_final": args.t_final, "threshold": args.threshold, "renorm_interval": args.renorm_interval,
+                "rtol": args.rtol, "atol": atol, "n_points": int(theta1.size), "ldpend": L.__version__}
+
+    def compute(t, p):
+        df = sali(pend, energy, t, p, t_final=args.t_final, threshold=args.threshold,
+                  renorm_interval=args.renorm_interval, rtol=args.rtol, atol=atol)
+        df["chaotic"] = df["chaotic"].astype(object).where(df["chaotic"].notna(), "")
+        return df
+
+    table, partial_files = _run_resumable(args.out, settings, theta1, p1, _SALI_COLUMNS, ["status", "nfev"],
+                                          compute, chunk, not args.no_progress, f"SALI H0={energy:g}")
+    _atomic_write_csv(table, args.out)
+    for f in partial_files:
+        f.unlink()
+    known = table["status"] == 0
+    frac = float(table.loc[known, "chaotic"].astype(str).eq("True").mean()) if known.any() else math.nan
+    print(f"wrote {len(table)} orbits to {args.out}; chaotic fraction by SALI < {args.threshold:g} before "
+          f"t = {args.t_final:g}: {frac:.4f}" + ("" if known.all() else f" ({int((~known).sum())} failed)"))
     return 0
 
 
@@ -347,7 +432,7 @@ def main(argv=None) -> int:
         parser.print_help()
         return 0
     handler = {"indicators": _cmd_indicators, "info": _cmd_info, "poincare": _cmd_poincare,
-               "sweep": _cmd_sweep}[args.command]
+               "sweep": _cmd_sweep, "sali": _cmd_sali}[args.command]
     try:
         return handler(args)
     except ValueError as exc:

@@ -86,20 +86,27 @@ def energy_kernel(y, alpha, beta):
     return kinetic - (beta / alpha) * math.cos(y[0]) - math.cos(y[1])
 
 
-@nb.njit(cache=True, error_model="numpy")
-def jacobian_kernel(y, alpha, beta, out):
-    """The 4x4 Jacobian of Hamilton's equations at ``y`` written into ``out``.
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def jacobian_parts(y, alpha, beta):
+    """The distinct entries of the Jacobian of Hamilton's equations at ``y``.
 
-    Derived from the form ``K = alpha u v sin(dth)`` of the module docstring;
-    it equals the paper's block form (section 2) and is checked against SymPy.
+    Derived from the form ``K = alpha u v sin(dth)`` of the module docstring (it equals the
+    paper's block form of section 2 and is checked against SymPy).  Returns
+    ``(u_d, v_d, u_p1, u_p2, v_p2, k_d, k_p1, k_p2, a20, a31)``; the matrix is
+
+    .. code-block:: text
+
+        [[ u_d, -u_d,  u_p1,  u_p2],
+         [ v_d, -v_d,  u_p2,  v_p2],
+         [ a20,  k_d, -k_p1, -k_p2],
+         [ k_d,  a31,  k_p1,  k_p2]]
     """
-    th1 = y[0]
-    th2 = y[1]
+    s1, c1 = sincos(y[0])
+    s2, c2 = sincos(y[1])
     p1 = y[2]
     p2 = y[3]
-    dth = th1 - th2
-    x = math.cos(dth)
-    s = math.sin(dth)
+    x = c1 * c2 + s1 * s2
+    s = s1 * c2 - c1 * s2
     ax = alpha * x
     inv_det = 1.0 / (beta - ax * ax)
     u = (p1 - ax * p2) * inv_det
@@ -107,30 +114,53 @@ def jacobian_kernel(y, alpha, beta, out):
     # derivatives with respect to dth = th1 - th2
     u_d = alpha * s * (p2 - 2.0 * ax * u) * inv_det
     v_d = alpha * s * (p1 - 2.0 * ax * v) * inv_det
-    # derivatives of (u, v) with respect to (p1, p2): B^{-1}
+    # derivatives of (u, v) with respect to (p1, p2): B^{-1} (symmetric: v_p1 = u_p2)
     u_p1 = inv_det
     u_p2 = -ax * inv_det
-    v_p1 = -ax * inv_det
     v_p2 = beta * inv_det
     k_d = alpha * (x * u * v + s * (u_d * v + u * v_d))
-    k_p1 = alpha * s * (u_p1 * v + u * v_p1)
+    k_p1 = alpha * s * (u_p1 * v + u * u_p2)
     k_p2 = alpha * s * (u_p2 * v + u * v_p2)
+    a20 = -k_d - (beta / alpha) * c1
+    a31 = -k_d - c2
+    return u_d, v_d, u_p1, u_p2, v_p2, k_d, k_p1, k_p2, a20, a31
+
+
+@nb.njit(cache=True, error_model="numpy")
+def jacobian_kernel(y, alpha, beta, out):
+    """The 4x4 Jacobian of Hamilton's equations at ``y`` written into ``out`` (:func:`jacobian_parts`)."""
+    u_d, v_d, u_p1, u_p2, v_p2, k_d, k_p1, k_p2, a20, a31 = jacobian_parts(y, alpha, beta)
     out[0, 0] = u_d
     out[0, 1] = -u_d
     out[0, 2] = u_p1
     out[0, 3] = u_p2
     out[1, 0] = v_d
     out[1, 1] = -v_d
-    out[1, 2] = v_p1
+    out[1, 2] = u_p2
     out[1, 3] = v_p2
-    out[2, 0] = -k_d - (beta / alpha) * math.cos(th1)
+    out[2, 0] = a20
     out[2, 1] = k_d
     out[2, 2] = -k_p1
     out[2, 3] = -k_p2
     out[3, 0] = k_d
-    out[3, 1] = -k_d - math.cos(th2)
+    out[3, 1] = a31
     out[3, 2] = k_p1
     out[3, 3] = k_p2
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def apply_jacobian(parts, w, wo, out, oo):
+    """``out[oo:oo+4] = DF w[wo:wo+4]`` from the entries of :func:`jacobian_parts`."""
+    u_d, v_d, u_p1, u_p2, v_p2, k_d, k_p1, k_p2, a20, a31 = parts
+    w0 = w[wo]
+    w1 = w[wo + 1]
+    w2 = w[wo + 2]
+    w3 = w[wo + 3]
+    dw = w0 - w1
+    out[oo] = u_d * dw + u_p1 * w2 + u_p2 * w3
+    out[oo + 1] = v_d * dw + u_p2 * w2 + v_p2 * w3
+    out[oo + 2] = a20 * w0 + k_d * w1 - k_p1 * w2 - k_p2 * w3
+    out[oo + 3] = k_d * w0 + a31 * w1 + k_p1 * w2 + k_p2 * w3
 
 
 def _pendulum_rhs(t, y, params, out):

@@ -112,3 +112,26 @@ def test_poincare_command(tmp_path):
     assert main(["poincare", *COMMON, "--points", str(pts), "--t-max", "50", "--out", str(out)]) == 0
     df = pd.read_csv(out)
     assert len(df) > 10 and df["energy_error"].abs().max() < 1e-7
+
+
+def test_sali_command_and_resume(tmp_path):
+    out = tmp_path / "sali.csv"
+    args = ["sali", *COMMON, "--n", "4", "--seed", "2", "--t-final", "300", "--chunk", "2", "--no-progress",
+            "--out", str(out)]
+    assert main(args) == 0
+    table = pd.read_csv(out)
+    assert list(table.columns) == ["theta1", "p1", "SALI", "SALI_last", "t_cross", "chaotic", "mlce", "status", "nfev"]
+    assert len(table) == 4 and (table["status"] == 0).all()
+    # a partial file with its first chunk done is picked up and completed identically
+    partial = tmp_path / "sali.csv.partial.csv"
+    first = table.iloc[:2].assign(complete=1)
+    first.to_csv(partial, index=False, float_format="%.17g")
+    import json
+
+    from ldpend import __version__
+    settings = {"command": "sali", "alpha": 1.0, "sigma": 1.0, "energy": 20.0, "t_final": 300.0, "threshold": 1e-8,
+                "renorm_interval": 1.0, "rtol": 1e-9, "atol": 1e-9, "n_points": 4, "ldpend": __version__}
+    (tmp_path / "sali.csv.partial.json").write_text(json.dumps(settings))
+    out.unlink()
+    assert main(args) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(out), table)
