@@ -8,7 +8,7 @@ PROFILE ?= book
 
 help:
 	@echo "make test    create .venv, install ldpend[test], run the test suite"
-	@echo "make book    create .venv, install ldpend[book], build the HTML book into _build/html"
+	@echo "make book    create .venv, install ldpend[book], build the HTML book (PROFILE=book) into _build/book"
 	@echo "make bench   run the engine benchmark (prints a table; minutes)"
 	@echo "make clean   remove build outputs (keeps .venv)"
 
@@ -17,18 +17,25 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test,book]'
 	touch $@
 
 $(VENV)/.installed-book: pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[book]'
 	touch $@
 
+# unit, property and CLI tests; then every notebook under nbval at the test profile (the stored
+# outputs are that profile's); then the book built at the test profile with warnings as errors
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
+	LDPEND_PROFILE=test $(BIN)/python -m pytest --nbval --nbval-current-env book/*.ipynb
+	rm -rf _build/test
+	LDPEND_PROFILE=test $(BIN)/jupyter-book build . --builder html --path-output _build/test -W -n --keep-going
 
+# one output folder (and so one execution cache) per profile: a profile change re-executes
 book: $(VENV)/.installed-book
-	LDPEND_PROFILE=$(PROFILE) $(BIN)/jupyter-book build . --builder html -W -n --keep-going
+	LDPEND_PROFILE=$(PROFILE) $(BIN)/jupyter-book build . --builder html --path-output _build/$(PROFILE) -W -n --keep-going
+	@echo "HTML: _build/$(PROFILE)/_build/html/index.html"
 
 bench: $(VENV)/.installed-test
 	$(BIN)/python benchmarks/bench_engine.py

@@ -7,7 +7,11 @@ exclude_patterns: [".venv/*", "_build/*", "tests/*", "ldpend/*", "data/*", "benc
 
 execute:
   execute_notebooks: cache
-  timeout: 1200
+  timeout: 1800
+  allow_errors: false
+
+bibtex_bibfiles:
+  - book/references.bib
 
 repository:
   url: https://github.com/ldpend/ldpend
@@ -19,4 +23,6 @@ html:
 sphinx:
   config:
     html_show_copyright: true
+    numfig: false
+    bibtex_reference_style: author_year
     suppress_warnings: ["mystnb.unknown_mime_type"]

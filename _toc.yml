@@ -1,2 +1,11 @@
 format: jb-book
 root: book/intro
+chapters:
+  - file: book/formulation
+  - file: book/equilibria
+  - file: book/descriptors
+  - file: book/indicators
+  - file: book/thresholds
+  - file: book/errata
+  - file: book/reproducibility
+  - file: book/references

@@ -214,7 +214,7 @@ def _run_resumable(out: Path, settings: dict, theta1, p1, columns, int_columns, 
     column so that a row torn by a crash is dropped; its settings live in OUT.partial.json, and a
     partial file written with other settings or for other points is refused, never mixed in.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     if out.parent and not out.parent.exists():
         raise ValueError(f"--out: directory {str(out.parent)!r} does not exist")

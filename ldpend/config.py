@@ -35,21 +35,36 @@ class Profile:
         Points per sweep task.
     figure_points : int
         Points of the single-level ensembles of the indicator and threshold figures.
+    map_grid : int
+        Grid points per axis of the LD map over the section.
+    section_orbits : int
+        Orbits drawn in a Poincaré section figure.
+    section_t_max : float
+        Integration time of each of those orbits.
+    sali_t_final : float
+        Horizon of the SALI reference classification in the book's figures.
     """
 
     name: str
     n_points: int
     chunk_size: int
     figure_points: int
+    map_grid: int
+    section_orbits: int
+    section_t_max: float
+    sali_t_final: float
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
 PROFILES = {
-    "test": Profile("test", n_points=24, chunk_size=8, figure_points=60),
-    "book": Profile("book", n_points=400, chunk_size=50, figure_points=2000),
-    "full": Profile("full", n_points=10_000, chunk_size=100, figure_points=10_000),
+    "test": Profile("test", n_points=24, chunk_size=8, figure_points=60, map_grid=24, section_orbits=6,
+                    section_t_max=300.0, sali_t_final=500.0),
+    "book": Profile("book", n_points=400, chunk_size=50, figure_points=1000, map_grid=120, section_orbits=36,
+                    section_t_max=3000.0, sali_t_final=2000.0),
+    "full": Profile("full", n_points=10_000, chunk_size=100, figure_points=10_000, map_grid=400,
+                    section_orbits=80, section_t_max=10_000.0, sali_t_final=5000.0),
 }
 
 

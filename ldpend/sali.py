@@ -35,7 +35,7 @@ import numba as nb
 import numpy as np
 import pandas as pd
 from numba import types
-from tqdm.auto import tqdm
+from tqdm import tqdm
 
 from . import _validate
 from .integrate import _RHS, RHS_SIGNATURE, _dynamic_schedule, _integrate

@@ -416,7 +416,7 @@ def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", schedul
     log : callable, optional
         Receives one-line messages (default: print to stderr).
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     say = log or (lambda msg: print(msg, file=sys.stderr))
     if executor not in ("dask", "serial"):

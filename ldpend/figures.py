@@ -1,0 +1,228 @@
+"""One function per figure of the paper (and of the book), used by the notebooks, the CLI and the tests.
+
+Each function computes what it draws from the library (nothing is hard-coded), returns the
+matplotlib figure together with the numbers it shows, and leaves saving to the caller.  The
+paper's figures are described by their captions in ``paper.tex``; the colours follow them:
+orange for chaotic, blue for regular, a red line for a threshold, magenta markers for
+equilibria.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+from .indicators import INDICATORS, chaos_indicators
+from .model import DoublePendulum
+from .section import poincare_section, sample_section, section_p1_max, section_state, section_theta1_max
+
+__all__ = ["CHAOTIC", "REGULAR", "fig1_diagram", "fig2_potential", "section_orbits", "fig3_section_indicators",
+           "fig4_classification", "ld_map", "plot_ld_map", "plot_section"]
+
+CHAOTIC = "tab:orange"
+REGULAR = "tab:blue"
+
+
+def _plt():
+    import matplotlib.pyplot as plt  # the backend is the caller's: inline in notebooks, Agg when headless
+
+    return plt
+
+
+def fig1_diagram(theta1=0.6, theta2=1.1, alpha=1.0):
+    """Figure 1: the double pendulum, with lengths l1, l2, masses m1, m2 and angles θ1, θ2 from the vertical."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(4.2, 4.6))
+    l1, l2 = alpha, 1.0
+    p0 = np.array([0.0, 0.0])
+    p1 = p0 + l1 * np.array([math.sin(theta1), -math.cos(theta1)])
+    p2 = p1 + l2 * np.array([math.sin(theta2), -math.cos(theta2)])
+    ax.plot([-0.35, 0.35], [0, 0], color="0.3", lw=3)
+    for x in np.linspace(-0.3, 0.3, 7):
+        ax.plot([x, x + 0.08], [0, 0.08], color="0.5", lw=1)
+    ax.plot(*zip(p0, p1, p2), color="k", lw=2)
+    ax.plot(*p1, "o", ms=16, color="tab:red", zorder=3)
+    ax.plot(*p2, "o", ms=12, color="tab:red", zorder=3)
+    for start, length in ((p0, l1), (p1, 0.8 * l2)):
+        ax.plot([start[0], start[0]], [start[1], start[1] - length], ls="--", color="0.5", lw=1)
+    for centre, th, r, label in ((p0, theta1, 0.35, r"$\theta_1$"), (p1, theta2, 0.3, r"$\theta_2$")):
+        arc = np.linspace(0, th, 30)
+        ax.plot(centre[0] + r * np.sin(arc), centre[1] - r * np.cos(arc), color="tab:blue", lw=1.2)
+        ax.text(centre[0] + 1.25 * r * math.sin(th / 2), centre[1] - 1.25 * r * math.cos(th / 2), label,
+                color="tab:blue", ha="center", va="center", fontsize=12)
+    for a, b, th, label in ((p0, p1, theta1, r"$l_1$"), (p1, p2, theta2, r"$l_2$")):
+        normal = np.array([math.cos(th), math.sin(th)])  # perpendicular to the rod, on its outer side
+        ax.text(*(0.5 * (a + b) + 0.13 * normal), label, fontsize=12, ha="center", va="center")
+    ax.text(*(p1 + np.array([0.12, 0.05])), r"$m_1$", fontsize=12)
+    ax.text(*(p2 + np.array([0.1, 0.05])), r"$m_2$", fontsize=12)
+    ax.text(0.05, 0.15, r"$g\downarrow$", fontsize=11, transform=ax.transAxes)
+    ax.set_aspect("equal")
+    ax.set_xlim(-0.6, max(p2[0], p1[0]) + 0.5)
+    ax.set_ylim(min(p2[1], p1[1]) - 0.35, 0.25)
+    ax.axis("off")
+    return fig
+
+
+def fig2_potential(pend: DoublePendulum, n=301):
+    """Figure 2: contours of the potential V(θ1, θ2) with the four equilibria marked.
+
+    Magenta squares for the saddles (σ2, σ3), a circle for the minimum (σ1), a diamond for the
+    maximum (σ4), over θ1, θ2 in [-π, 3π/2] so that every equilibrium lies inside.
+    Returns the figure and a table of the equilibria (energy, stability type).
+    """
+    plt = _plt()
+    th = np.linspace(-math.pi, 1.5 * math.pi, n)
+    t1, t2 = np.meshgrid(th, th, indexing="xy")
+    v = pend.potential(t1, t2)
+    fig, ax = plt.subplots(figsize=(5.6, 4.6))
+    cs = ax.contourf(t1, t2, v, levels=30, cmap="viridis")
+    ax.contour(t1, t2, v, levels=[e for e in sorted(set(pend.critical_energies()))], colors="w", linewidths=0.8)
+    fig.colorbar(cs, ax=ax, label=r"$\mathcal{V}(\theta_1, \theta_2)$")
+    marker = {"center×center": "o", "saddle×center": "s", "saddle×saddle": "D"}
+    rows = []
+    for eq in pend.equilibria():
+        for dx in (0.0, 2 * math.pi):
+            for dy in (0.0, 2 * math.pi):
+                x, y = eq.state[0] + dx, eq.state[1] + dy
+                if x <= th[-1] and y <= th[-1]:
+                    ax.plot(x, y, marker[eq.stability], ms=9, mfc="none", mec="magenta", mew=2)
+        rows.append({"equilibrium": eq.name, "theta1": eq.state[0], "theta2": eq.state[1], "energy": eq.energy,
+                     "stability": eq.stability})
+    ax.set_xlabel(r"$\theta_1$")
+    ax.set_ylabel(r"$\theta_2$")
+    ax.set_title(rf"$\alpha = {pend.alpha:g}$, $\beta = {pend.beta:g}$")
+    return fig, pd.DataFrame(rows)
+
+
+def section_orbits(pend, energy, n_orbits, t_max, seed=0, rtol=1e-10):
+    """Crossings of ``n_orbits`` orbits with seeded starting points (:func:`ldpend.poincare_section`)."""
+    pts = sample_section(pend, energy, n_orbits, seed)
+    return poincare_section(pend, energy, pts[:, 0], pts[:, 1], t_max, rtol=rtol, atol=rtol)
+
+
+def plot_section(ax, crossings, symmetric=True, **kw):
+    """Draw Poincaré crossings (θ1 folded to [0, π] by the section's symmetry when ``symmetric``)."""
+    th = crossings["theta1"].to_numpy()
+    p1 = crossings["p1"].to_numpy()
+    if symmetric:
+        # (θ1, p1) -> (-θ1, p1) maps the section to itself (time reversal): show θ1 in [0, π]
+        th = np.abs(th)
+    style = dict(s=0.3, color="0.35", alpha=0.5, linewidths=0, rasterized=True)
+    style.update(kw)
+    ax.scatter(th, p1, **style)
+    ax.set_xlabel(r"$\theta_1$")
+    ax.set_ylabel(r"$p_1$")
+    ax.set_xlim(0, math.pi)
+
+
+def _boundary(ax, pend, energy):
+    th = np.linspace(0, section_theta1_max(pend, energy), 400)
+    pm = section_p1_max(pend, energy, th)
+    ax.plot(th, pm, color="k", lw=0.8)
+    ax.plot(th, -pm, color="k", lw=0.8)
+
+
+def fig3_section_indicators(pend, energy, chaotic, regular, crossings, **kw):
+    """Figure 3: A) the Poincaré section with a chaotic (orange) and a regular (blue) point;
+    B) the indicators D, R, C, S of those two points (paper's settings unless overridden by ``kw``).
+
+    Returns the figure and the indicator table of the two points.
+    """
+    plt = _plt()
+    table = chaos_indicators(pend, energy, [chaotic[0], regular[0]], [chaotic[1], regular[1]], **kw)
+    table.insert(0, "point", ["chaotic", "regular"])
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4.2), gridspec_kw={"width_ratios": [1.3, 1]})
+    plot_section(ax, crossings)
+    _boundary(ax, pend, energy)
+    ax.plot(*chaotic, "o", color=CHAOTIC, ms=9, mec="k", label="chaotic")
+    ax.plot(*regular, "o", color=REGULAR, ms=9, mec="k", label="regular")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(rf"A) $\alpha={pend.alpha:g}$, $\sigma={pend.sigma:g}$, $\mathcal{{H}}_0={energy:g}$")
+    x = np.arange(len(INDICATORS))
+    for k, (colour, row) in enumerate(zip((CHAOTIC, REGULAR), table.itertuples())):
+        vals = [math.log10(getattr(row, name)) for name in INDICATORS]
+        bx.bar(x + (k - 0.5) * 0.38, vals, 0.38, color=colour, label=row.point)
+    bx.set_xticks(x, [f"${n}^n_L$" for n in INDICATORS])
+    bx.set_ylabel(r"$\log_{10}$ indicator")
+    bx.set_title(r"B) chaos indicators ($\tau = %g$)" % table.attrs["tau"])
+    bx.legend(fontsize=8)
+    fig.tight_layout()
+    return fig, table
+
+
+def fig4_classification(pend, energy, table, classification, crossings, truth=None, indicators=("D", "S")):
+    """Figure 4: for each indicator, the histogram of log10 values with the threshold (red line) and
+    the classified ensemble over the Poincaré section (orange chaotic, blue regular).
+
+    ``truth`` (optional, boolean chaotic flags from an independent method such as SALI) marks the
+    points an indicator calls chaotic that the reference calls regular with red dots, the paper's
+    "misclassified" points.  Returns the figure and a per-indicator summary.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(len(indicators), 2, figsize=(10, 4 * len(indicators)),
+                             gridspec_kw={"width_ratios": [1, 1.3]}, squeeze=False)
+    rows = []
+    letters = "ABCDEFGH"
+    for k, name in enumerate(indicators):
+        th = classification.thresholds[name]
+        hx, sx = axes[k]
+        hx.bar(th.centers, th.counts, width=np.diff(th.edges), color="0.6", edgecolor="0.3", lw=0.4)
+        if np.isfinite(th.log10_threshold):
+            hx.axvline(th.log10_threshold, color="red", lw=2)
+        hx.set_xlabel(rf"$\log_{{10}} {name}^n_L$")
+        hx.set_ylabel("points")
+        hx.set_title(f"{letters[2 * k]}) {name}: threshold 10^{th.log10_threshold:.2f}, "
+                     f"chaotic {classification.fractions[name]:.3f}")
+        plot_section(sx, crossings)
+        flags = classification.table[f"chaotic_{name}"].to_numpy(dtype=object)
+        cha = np.array([f is True for f in flags])
+        reg = np.array([f is False for f in flags])
+        sx.scatter(table["theta1"][reg], table["p1"][reg], s=6, color=REGULAR, linewidths=0, label="regular")
+        sx.scatter(table["theta1"][cha], table["p1"][cha], s=6, color=CHAOTIC, linewidths=0, label="chaotic")
+        n_mis = 0
+        if truth is not None:
+            truth_arr = np.asarray(pd.array(truth, dtype="boolean").fillna(False), dtype=bool)
+            mis = cha & ~truth_arr
+            n_mis = int(mis.sum())
+            sx.scatter(table["theta1"][mis], table["p1"][mis], s=22, facecolor="none", edgecolor="red", lw=1.2,
+                       label=f"chaotic by {name}, regular by SALI ({n_mis})")
+        _boundary(sx, pend, energy)
+        sx.legend(loc="upper right", fontsize=7, markerscale=2)
+        sx.set_title(f"{letters[2 * k + 1]}) classified by {name}")
+        rows.append({"indicator": name, "threshold": th.threshold, "log10_threshold": th.log10_threshold,
+                     "modality": th.modality, "chaotic_fraction": classification.fractions[name],
+                     "chaotic_by_indicator_regular_by_reference": n_mis if truth is not None else np.nan})
+    fig.tight_layout()
+    return fig, pd.DataFrame(rows).set_index("indicator")
+
+
+def ld_map(pend, energy, n_grid, tau, **kw):
+    """The forward LD on an ``n_grid`` × ``n_grid`` grid over the section (NaN outside it).
+
+    Returns (theta1 grid, p1 grid, LD array of shape (n_grid, n_grid)).
+    """
+    from .descriptors import lagrangian_descriptor
+    from .section import on_section
+
+    th = np.linspace(0.0, section_theta1_max(pend, energy), n_grid)
+    pmax = float(np.nanmax(section_p1_max(pend, energy, th)))
+    p1 = np.linspace(-pmax, pmax, n_grid)
+    tt, pp = np.meshgrid(th, p1, indexing="xy")
+    inside = on_section(pend, energy, tt, pp)
+    ld = np.full(tt.shape, np.nan)
+    ld[inside] = lagrangian_descriptor(pend, section_state(pend, energy, tt[inside], pp[inside]), tau=tau, **kw)
+    return th, p1, ld
+
+
+def plot_ld_map(th, p1, ld, title=""):
+    """Draw an LD map from :func:`ld_map`."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4.6))
+    im = ax.pcolormesh(th, p1, ld, shading="auto", cmap="inferno")
+    fig.colorbar(im, ax=ax, label=r"$\mathcal{L}_f$")
+    ax.set_xlabel(r"$\theta_1$")
+    ax.set_ylabel(r"$p_1$")
+    ax.set_title(title)
+    return fig
