@@ -80,3 +80,14 @@ def states_2d(name: str, value) -> np.ndarray:
     if arr.shape[0] < 1:
         raise ValueError(f"{name} must hold at least one state (n >= 1)")
     return np.ascontiguousarray(arr)
+
+
+def section_points(theta1, p1):
+    """theta1 and p1 as 1-D float arrays of the same length >= 1 (points of a section)."""
+    theta1 = np.atleast_1d(finite_array("theta1", theta1)).ravel()
+    p1 = np.atleast_1d(finite_array("p1", p1)).ravel()
+    if theta1.shape != p1.shape:
+        raise ValueError(f"theta1 and p1 must have the same length, got {theta1.size} and {p1.size}")
+    if theta1.size < 1:
+        raise ValueError("theta1 and p1 must hold at least one point (n >= 1)")
+    return theta1, p1

@@ -54,6 +54,15 @@ def _add_model(p):
     p.add_argument("--sigma", type=_float("sigma"), required=True, help="mass ratio σ = m1/m2 > 0")
 
 
+def _add_points(p):
+    """--energy and the points of the section: --n with --seed, or --points FILE."""
+    p.add_argument("--energy", type=_float("energy"), required=True, help="energy H0 of the section (> H1)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--n", type=int, help="number of random points, uniform over Σ(H0) with θ1 in [0, π]")
+    src.add_argument("--points", type=Path, help="CSV file with columns theta1, p1")
+    p.add_argument("--seed", type=int, default=None, help="seed of the random points (required with --n)")
+
+
 def _parser():
     parser = argparse.ArgumentParser(
         prog="ldpend",
@@ -79,11 +88,7 @@ def _parser():
                     "fraction per indicator is printed at the end.",
     )
     _add_model(ind)
-    ind.add_argument("--energy", type=_float("energy"), required=True, help="energy H0 of the section (> H1)")
-    src = ind.add_mutually_exclusive_group(required=True)
-    src.add_argument("--n", type=int, help="number of random points, uniform over Σ(H0) with θ1 in [0, π]")
-    src.add_argument("--points", type=Path, help="CSV file with columns theta1, p1")
-    ind.add_argument("--seed", type=int, default=None, help="seed of the random points (required with --n)")
+    _add_points(ind)
     ind.add_argument("--tau", type=_float("tau"), default=700.0, help="integration time τ")
     ind.add_argument("--rtol", type=_float("rtol"), default=1e-8, help="relative tolerance of DOP853")
     ind.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
@@ -120,11 +125,7 @@ def _parser():
                     "appended to OUT.partial.csv as they are computed, and a rerun resumes from there.",
     )
     _add_model(sa)
-    sa.add_argument("--energy", type=_float("energy"), required=True, help="energy H0 of the section (> H1)")
-    src = sa.add_mutually_exclusive_group(required=True)
-    src.add_argument("--n", type=int, help="number of random points, uniform over Σ(H0) with θ1 in [0, π]")
-    src.add_argument("--points", type=Path, help="CSV file with columns theta1, p1")
-    sa.add_argument("--seed", type=int, default=None, help="seed of the random points (required with --n)")
+    _add_points(sa)
     sa.add_argument("--t-final", type=_float("t-final"), default=5000.0, help="longest integration time")
     sa.add_argument("--threshold", type=_float("threshold"), default=1e-8, help="SALI below this is chaotic")
     sa.add_argument("--renorm-interval", type=_float("renorm-interval"), default=1.0,

@@ -120,12 +120,7 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
         evaluations of the five trajectories).  ``attrs`` records the settings.
     """
     energy = pend.check_energy(energy)
-    theta1 = np.atleast_1d(_validate.finite_array("theta1", theta1)).ravel()
-    p1 = np.atleast_1d(_validate.finite_array("p1", p1)).ravel()
-    if theta1.shape != p1.shape:
-        raise ValueError(f"theta1 and p1 must have the same length, got {theta1.size} and {p1.size}")
-    if theta1.size < 1:
-        raise ValueError("theta1 and p1 must hold at least one point (n >= 1)")
+    theta1, p1 = _validate.section_points(theta1, p1)
     tau = _validate.positive_scalar("tau", tau)
     spacing = _validate.positive_scalar("spacing", spacing)
     center = section_state(pend, energy, theta1, p1)  # raises if a point is off the section

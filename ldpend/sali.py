@@ -189,12 +189,7 @@ def sali(pend, energy, theta1, p1, t_final=5000.0, threshold=1e-8, *, renorm_int
         raise ValueError(f"pend must be a DoublePendulum, got {type(pend).__name__}")
     t_final, threshold, dt, rtol, atol, max_steps = _check(t_final, threshold, renorm_interval, rtol, atol,
                                                            max_steps)
-    theta1 = np.atleast_1d(_validate.finite_array("theta1", theta1)).ravel()
-    p1 = np.atleast_1d(_validate.finite_array("p1", p1)).ravel()
-    if theta1.shape != p1.shape:
-        raise ValueError(f"theta1 and p1 must have the same length, got {theta1.size} and {p1.size}")
-    if theta1.size < 1:
-        raise ValueError("theta1 and p1 must hold at least one point (n >= 1)")
+    theta1, p1 = _validate.section_points(theta1, p1)
     z0 = _initial(np.atleast_2d(section_state(pend, energy, theta1, p1)))
     if chunk_size is None:
         chunk_size = max(4, 8 * nb.get_num_threads())
