@@ -25,12 +25,14 @@ $(VENV)/.installed-book: pyproject.toml | $(BIN)/python
 	touch $@
 
 # unit, property and CLI tests; then every notebook under nbval at the test profile (the stored
-# outputs are that profile's); then the book built at the test profile with warnings as errors
+# outputs are that profile's); then the book built at the test profile with warnings as errors, and
+# every chapter of it opened in headless Chromium
 test: $(VENV)/.installed-test
 	$(BIN)/python -m pytest
 	LDPEND_PROFILE=test $(BIN)/python -m pytest --nbval --nbval-current-env book/*.ipynb
 	rm -rf _build/test
 	LDPEND_PROFILE=test $(BIN)/jupyter-book build . --builder html --path-output _build/test -W -n --keep-going
+	$(BIN)/python -m pytest -m browser tests/browser
 
 # one output folder (and so one execution cache) per profile: a profile change re-executes
 book: $(VENV)/.installed-book

@@ -1,0 +1,88 @@
+"""The built HTML book in a real browser: every chapter renders, shows its figures, has no error output.
+
+Run by ``make test`` after the test-profile build (``_build/test``); needs Debian's ``chromium`` and
+``chromium-driver`` (installed by ``.ci/run``). Skipped, with the reason, when either is missing.
+"""
+
+import functools
+import http.server
+import os
+import shutil
+import threading
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+HTML = Path(os.environ.get("LDPEND_BOOK_HTML", ROOT / "_build" / "test" / "_build" / "html"))
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+DRIVER = shutil.which("chromedriver")
+
+# chapter page -> number of figures it must show
+PAGES = {"book/intro.html": 0, "book/formulation.html": 1, "book/equilibria.html": 1, "book/descriptors.html": 1,
+         "book/indicators.html": 1, "book/thresholds.html": 1, "book/errata.html": 0,
+         "book/reproducibility.html": 0, "book/references.html": 0}
+
+IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not IN_CI and not HTML.joinpath("index.html").exists(), reason=f"no built book at {HTML}"),
+    pytest.mark.skipif(not IN_CI and (CHROMIUM is None or DRIVER is None),
+                       reason="chromium and chromedriver are not installed (apt install chromium chromium-driver)"),
+]
+
+
+def test_browser_and_book_are_there():
+    """In CI nothing is skipped: a missing browser or book is a failure, not a silent pass."""
+    assert HTML.joinpath("index.html").exists(), f"no built book at {HTML}"
+    assert CHROMIUM and DRIVER, "chromium and chromedriver must be installed (.ci/run installs them)"
+
+
+@pytest.fixture(scope="module")
+def server():
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(HTML))
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{httpd.server_address[1]}"
+    httpd.shutdown()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    opts = webdriver.ChromeOptions()
+    opts.binary_location = CHROMIUM
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync"):
+        opts.add_argument(flag)
+    driver = webdriver.Chrome(service=Service(DRIVER), options=opts)
+    driver.set_page_load_timeout(60)
+    yield driver
+    driver.quit()
+
+
+@pytest.mark.parametrize("page,n_figures", sorted(PAGES.items()))
+def test_page_renders_with_figures_and_no_errors(server, browser, page, n_figures):
+    browser.get(f"{server}/{page}")
+    assert browser.title and "404" not in browser.title
+    body = browser.find_element("tag name", "main").text
+    assert len(body) > 200, "the page has (almost) no text"
+    # every image has loaded and has a size
+    images = browser.execute_script(
+        "return Array.from(document.querySelectorAll('main img')).map(i => [i.complete, i.naturalWidth, i.src]);")
+    assert all(done and width > 0 for done, width, _ in images), images
+    figures = browser.execute_script("return document.querySelectorAll('main figure img, main .cell_output img').length;")
+    assert figures >= n_figures
+    # no error output of an executed cell, no Python traceback, no broken math
+    errors = browser.execute_script(
+        "return document.querySelectorAll('.output.error, .output.traceback, .output.stderr, .math .error').length;")
+    assert errors == 0
+    for needle in ("Traceback (most recent call last)", "Error:", "NameError", "ModuleNotFoundError"):
+        assert needle not in body, needle
+    if n_figures:
+        captions = browser.execute_script("return Array.from(document.querySelectorAll('figcaption')).map(c => c.innerText);")
+        assert captions and all(len(c) > 20 for c in captions)
