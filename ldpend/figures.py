@@ -19,7 +19,7 @@ from .model import DoublePendulum
 from .section import poincare_section, sample_section, section_p1_max, section_state, section_theta1_max
 
 __all__ = ["CHAOTIC", "REGULAR", "fig1_diagram", "fig2_potential", "section_orbits", "fig3_section_indicators",
-           "fig4_classification", "ld_map", "plot_ld_map", "plot_section"]
+           "fig4_classification", "ld_map", "plot_ld_map", "plot_section", "fig6_fraction_vs_energy", "fig7_fits"]
 
 CHAOTIC = "tab:orange"
 REGULAR = "tab:blue"
@@ -226,3 +226,67 @@ def plot_ld_map(th, p1, ld, title=""):
     ax.set_ylabel(r"$p_1$")
     ax.set_title(title)
     return fig
+
+
+def _critical_lines(ax, pend):
+    for name, h in zip(("H1", "H2", "H3", "H4"), pend.critical_energies()):
+        ax.axvline(h, color="k", ls=":", lw=1)
+        ax.text(h, 1.01, rf"$\mathcal{{{name[0]}}}_{name[1]}$", transform=ax.get_xaxis_transform(), ha="center",
+                va="bottom", fontsize=9)
+
+
+def fig6_fraction_vs_energy(levels, pend, marks, sections, indicator="S"):
+    """Figure 6: chaotic fraction against energy by one indicator, H1..H4 dotted, ``marks`` (energies)
+    as yellow dots, and below them the Poincaré sections ``sections`` (crossings at those energies)."""
+    plt = _plt()
+    lv = levels[(levels["alpha"] == pend.alpha) & (levels["sigma"] == pend.sigma)].sort_values("energy")
+    fig = plt.figure(figsize=(11, 7.5))
+    grid = fig.add_gridspec(2, len(marks), height_ratios=[1.1, 1])
+    ax = fig.add_subplot(grid[0, :])
+    col = f"fraction_{indicator}"
+    ax.plot(lv["energy"], lv[col], "-", color=REGULAR, lw=1.2)
+    ax.plot(lv["energy"], lv[col], ".", color=REGULAR, ms=3)
+    picked = lv.set_index("energy").loc[list(marks), col]
+    ax.plot(picked.index, picked.values, "o", color="gold", mec="k", ms=7, zorder=3)
+    _critical_lines(ax, pend)
+    ax.set_xlabel(r"$\mathcal{H}_0$")
+    ax.set_ylabel(rf"chaotic fraction $\mathcal{{C}}$ (by ${indicator}^n_L$)")
+    ax.set_ylim(0, max(0.05, float(lv[col].max()) * 1.1))
+    for k, (energy, cr) in enumerate(zip(marks, sections)):
+        sx = fig.add_subplot(grid[1, k])
+        plot_section(sx, cr, s=0.5, color="0.2")
+        _boundary(sx, pend, energy)
+        sx.set_title(rf"$\mathcal{{H}}_0 = {energy:g}$: $\mathcal{{C}} = {picked.loc[energy]:.3f}$", fontsize=10)
+    fig.tight_layout()
+    return fig, picked
+
+
+def fig7_fits(levels, pend, indicator="S"):
+    """Figure 7 A-B: exponential (red) and linear (black) fits of the growth (H1 to the first index-1
+    saddle) and of the decay (above H4) of the chaotic fraction.  Returns the figure and the fits."""
+    from .fits import decay_window, fit_exponential, fit_linear, growth_window
+
+    plt = _plt()
+    lv = levels[(levels["alpha"] == pend.alpha) & (levels["sigma"] == pend.sigma)].sort_values("energy")
+    col = f"fraction_{indicator}"
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    rows = []
+    for ax, (label, window, kind) in zip(axes, (("A) growth", growth_window(pend), "exp_growth"),
+                                               ("B) decay", decay_window(pend), "exp_decay"))):
+        part = lv[(lv["energy"] > window[0]) & (lv["energy"] < window[1])]
+        x, y = part["energy"].to_numpy(), part[col].to_numpy()
+        ax.plot(x, y, ".", color=REGULAR, ms=5, label="data")
+        xx = np.linspace(x.min(), x.max(), 300)
+        for fit, colour in ((fit_exponential(x, y, kind), "red"), (fit_linear(x, y), "k")):
+            if np.isfinite(fit.A) and np.isfinite(fit.r2):
+                ax.plot(xx, fit(xx), color=colour, lw=1.5, label=f"{fit.formula()}, $R^2$ = {fit.r2:.4f}")
+            else:
+                ax.plot([], [], color=colour, label=f"{fit.kind}: no fit (fraction {y.min():g}..{y.max():g})")
+            rows.append({"regime": label[3:], "model": fit.kind, "A (or M)": fit.A, "B (or N)": fit.B,
+                         "R2": fit.r2, "levels": fit.n})
+        ax.set_xlabel(r"$\mathcal{H}_0$")
+        ax.set_ylabel(rf"$\mathcal{{C}}$ (by ${indicator}^n_L$)")
+        ax.set_title(f"{label}: alpha={pend.alpha:g}, sigma={pend.sigma:g}")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig, pd.DataFrame(rows)

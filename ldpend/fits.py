@@ -1,0 +1,127 @@
+r"""Exponential and linear fits of the chaotic fraction against energy (paper, section 4, Figure 7).
+
+The paper fits the growth of the chaotic fraction :math:`\mathcal C` from the minimum of the
+potential to the first index-1 saddle with :math:`\mathcal A e^{\mathcal B x}`, and its decay above
+the maximum :math:`\mathcal H_4` with :math:`\mathcal A e^{-\mathcal B x}`, against a linear model
+:math:`Mx + N`, with :math:`x = \mathcal H_0` and the coefficient of determination
+
+.. math::
+
+    R^2 = 1 - \frac{\sum_k (y_k - \hat y_k)^2}{\sum_k (y_k - \bar y)^2}
+
+(computed on the fraction itself, not its logarithm).  The exponential is fitted by nonlinear
+least squares (SciPy's ``curve_fit``), started from the log-linear fit of the positive values.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import curve_fit
+
+from . import _validate
+from .model import DoublePendulum
+
+__all__ = ["Fit", "r_squared", "fit_exponential", "fit_linear", "growth_window", "decay_window"]
+
+
+@dataclass(frozen=True)
+class Fit:
+    """A fitted model: ``kind`` ("exp_growth", "exp_decay" or "linear"), parameters, R², points used."""
+
+    kind: str
+    A: float
+    B: float
+    r2: float
+    n: int
+
+    def __call__(self, x):
+        x = np.asarray(x, dtype=float)
+        if self.kind == "exp_growth":
+            return self.A * np.exp(self.B * x)
+        if self.kind == "exp_decay":
+            return self.A * np.exp(-self.B * x)
+        return self.A * x + self.B
+
+    def formula(self) -> str:
+        if self.kind == "exp_growth":
+            return f"{self.A:.4g} exp({self.B:.4g} x)"
+        if self.kind == "exp_decay":
+            return f"{self.A:.4g} exp(-{self.B:.4g} x)"
+        return f"{self.A:.4g} x + {self.B:.4g}"
+
+
+def r_squared(y, y_hat) -> float:
+    """Coefficient of determination of predictions ``y_hat`` for data ``y``."""
+    y = np.asarray(y, dtype=float)
+    y_hat = np.asarray(y_hat, dtype=float)
+    ss_tot = float(np.sum((y - y.mean()) ** 2))
+    ss_res = float(np.sum((y - y_hat) ** 2))
+    return 1.0 - ss_res / ss_tot if ss_tot > 0 else float("nan")  # undefined for constant data
+
+
+def _xy(x, y):
+    x = np.asarray(_validate.finite_array("x", x), dtype=float).ravel()
+    y = np.asarray(y, dtype=float).ravel()
+    if x.shape != y.shape:
+        raise ValueError(f"x and y must have the same length, got {x.size} and {y.size}")
+    keep = np.isfinite(y)
+    x, y = x[keep], y[keep]
+    if x.size < 3:
+        raise ValueError(f"need at least 3 finite points to fit, got {x.size}")
+    return x, y
+
+
+def fit_linear(x, y) -> Fit:
+    """Least-squares line ``M x + N`` (returned as A = M, B = N)."""
+    x, y = _xy(x, y)
+    m, n = np.polyfit(x, y, 1)
+    return Fit("linear", float(m), float(n), r_squared(y, m * x + n), int(x.size))
+
+
+def fit_exponential(x, y, kind="exp_decay") -> Fit:
+    """Nonlinear least squares ``A exp(B x)`` (``exp_growth``) or ``A exp(-B x)`` (``exp_decay``).
+
+    With fewer than two positive values (e.g. a regime where every sampled orbit is regular) there is
+    no exponential to fit: the result has NaN parameters and R².
+    """
+    if kind not in ("exp_growth", "exp_decay"):
+        raise ValueError(f"kind must be 'exp_growth' or 'exp_decay', got {kind!r}")
+    x, y = _xy(x, y)
+    sign = 1.0 if kind == "exp_growth" else -1.0
+    pos = y > 0
+    if pos.sum() < 2:
+        return Fit(kind, float("nan"), float("nan"), float("nan"), int(x.size))
+    slope, icpt = np.polyfit(x[pos], np.log(y[pos]), 1)
+    # fit in a shifted variable for conditioning, then shift back: A e^{sB(x - x0)} = (A e^{-sB x0}) e^{sBx}
+    x0 = float(np.mean(x))
+
+    def model(xx, a, b):
+        return a * np.exp(sign * b * (xx - x0))
+
+    p0 = (float(np.exp(icpt + slope * x0)), float(sign * slope))
+    import warnings
+
+    from scipy.optimize import OptimizeWarning
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OptimizeWarning)
+        try:
+            (a, b), _ = curve_fit(model, x, y, p0=p0, maxfev=20000)
+        except RuntimeError:  # no convergence: keep the log-linear estimate
+            a, b = p0
+    big_a = float(a * np.exp(-sign * b * x0))
+    fit = Fit(kind, big_a, float(b), 0.0, int(x.size))
+    return Fit(kind, big_a, float(b), r_squared(y, fit(x)), int(x.size))
+
+
+def growth_window(pend: DoublePendulum):
+    """Energies of the growth regime: from H1 to the first index-1 saddle, min(H2, H3)."""
+    h1, h2, h3, _ = pend.critical_energies()
+    return h1, min(h2, h3)
+
+
+def decay_window(pend: DoublePendulum):
+    """Energies of the decay regime: above the maximum H4 (upper end open)."""
+    return pend.critical_energies()[3], np.inf

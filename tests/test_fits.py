@@ -1,0 +1,57 @@
+"""Fits of the chaotic fraction: recovered parameters, R², windows, bad input."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import ldpend as L
+from ldpend.fits import decay_window, fit_exponential, fit_linear, growth_window, r_squared
+
+
+@settings(max_examples=30, deadline=None)
+@given(a=st.floats(0.05, 2.0), b=st.floats(0.005, 0.2), x0=st.floats(-20, 20))
+def test_exact_exponential_decay_is_recovered(a, b, x0):
+    x = np.linspace(x0, x0 + 100, 60)
+    fit = fit_exponential(x, a * np.exp(-b * x), "exp_decay")
+    assert fit.A == pytest.approx(a, rel=1e-5) and fit.B == pytest.approx(b, rel=1e-5)
+    assert fit.r2 == pytest.approx(1.0, abs=1e-9)
+
+
+def test_growth_and_linear_and_noise():
+    rng = np.random.default_rng(1)
+    x = np.linspace(-10, -8, 40)
+    y = 0.9 * np.exp(0.8 * (x + 8)) * (1 + 0.01 * rng.normal(size=x.size))
+    fit = fit_exponential(x, y, "exp_growth")
+    assert fit.B == pytest.approx(0.8, rel=0.05) and fit.r2 > 0.99
+    line = fit_linear(x, 3 * x + 2)
+    assert (line.A, line.B) == (pytest.approx(3), pytest.approx(2)) and line.r2 == pytest.approx(1)
+    # an exponential decay is fitted better by the exponential than by a line
+    xd = np.linspace(10, 140, 131)
+    yd = 0.4 * np.exp(-0.03 * xd) + 0.005 * rng.normal(size=xd.size)
+    assert fit_exponential(xd, yd).r2 > fit_linear(xd, yd).r2
+    assert r_squared([1, 2, 3], [1, 2, 3]) == 1.0
+    assert "exp(-" in fit_exponential(xd, yd).formula()
+
+
+def test_windows():
+    pend = L.DoublePendulum(1.0, 8.0)
+    assert growth_window(pend) == (-10.0, -8.0)
+    assert decay_window(pend)[0] == 10.0
+    small = L.DoublePendulum(0.25, 1.0)  # alpha (1 + sigma) < 1: H3 < H2
+    assert growth_window(small)[1] == small.critical_energies()[2]
+
+
+def test_degenerate_data_give_nan_not_a_fake_fit():
+    fit = fit_exponential([1.0, 2.0, 3.0, 4.0], [0.0, 0.0, 0.0, 0.0], "exp_growth")
+    assert np.isnan(fit.A) and np.isnan(fit.r2)
+    assert np.isnan(fit_linear([1.0, 2.0, 3.0], [0.5, 0.5, 0.5]).r2)  # R² is undefined for constant data
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="kind"):
+        fit_exponential([1, 2, 3], [1, 2, 3], "power")
+    with pytest.raises(ValueError, match="at least 3"):
+        fit_linear([1, 2], [1, 2])
+    with pytest.raises(ValueError, match="same length"):
+        fit_linear([1, 2, 3], [1, 2])
