@@ -323,14 +323,12 @@ _SALI_COLUMNS = ["theta1", "p1", "SALI", "SALI_last", "t_cross", "chaotic", "mlc
 
 def _cmd_sali(args):
     import ldpend as L
-    from ldpend.sali import sali
+    from ldpend.sali import _check, sali
 
     pend = L.DoublePendulum(args.alpha, args.sigma)
     energy = pend.check_energy(args.energy)
     atol = args.rtol if args.atol is None else args.atol
-    _validate.positive_scalar("t-final", args.t_final)
-    _validate.tolerance("rtol", args.rtol)
-    _validate.tolerance("atol", atol)
+    _check(args.t_final, args.threshold, args.renorm_interval, args.rtol, atol, 1)  # before anything is written
     chunk = _default_chunk(args, 4)
     theta1, p1 = _section_points(args, pend, energy)
     settings = {"command": "sali", "alpha": pend.alpha, "sigma": pend.sigma, "energy": energy,

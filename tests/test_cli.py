@@ -44,6 +44,8 @@ def test_info(capsys):
     (["indicators", *COMMON, "--n", "0", "--seed", "1", "--out", "x.csv"], "n must be an integer >= 1"),
     (["indicators", *COMMON, "--n", "5", "--seed", "1", "--tau", "-1", "--out", "x.csv"], "tau must be > 0"),
     (["indicators", *COMMON, "--points", "missing.csv", "--out", "x.csv"], "no such file"),
+    (["sali", *COMMON, "--n", "3", "--seed", "1", "--threshold", "5", "--out", "x.csv"], "threshold must be < 1"),
+    (["sali", *COMMON, "--n", "3", "--seed", "1", "--t-final", "0", "--out", "x.csv"], "t_final must be > 0"),
 ])
 def test_bad_input_is_a_clear_error(argv, needle, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
