@@ -6,6 +6,8 @@ chapters:
   - file: book/descriptors
   - file: book/indicators
   - file: book/thresholds
+  - file: book/results
+  - file: book/fits
   - file: book/errata
   - file: book/reproducibility
   - file: book/references

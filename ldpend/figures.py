@@ -229,10 +229,10 @@ def plot_ld_map(th, p1, ld, title=""):
 
 
 def _critical_lines(ax, pend):
-    for name, h in zip(("H1", "H2", "H3", "H4"), pend.critical_energies()):
+    for k, (name, h) in enumerate(zip(("H1", "H2", "H3", "H4"), pend.critical_energies())):
         ax.axvline(h, color="k", ls=":", lw=1)
-        ax.text(h, 1.01, rf"$\mathcal{{{name[0]}}}_{name[1]}$", transform=ax.get_xaxis_transform(), ha="center",
-                va="bottom", fontsize=9)
+        ax.text(h, 1.01 + 0.06 * (k % 2), rf"$\mathcal{{{name[0]}}}_{name[1]}$", transform=ax.get_xaxis_transform(),
+                ha="center", va="bottom", fontsize=9)
 
 
 def fig6_fraction_vs_energy(levels, pend, marks, sections, indicator="S"):
