@@ -120,6 +120,17 @@ def test_dask_cluster_gives_the_same_store(reference, tmp_path):
     assert any("12 tasks" in m for m in messages)
 
 
+def test_existing_cluster_by_address(reference, tmp_path):
+    """--scheduler ADDRESS: the same tasks on a cluster the sweep did not start (it is left running)."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        path = tmp_path / "remote"
+        S.run_sweep(path, LEVELS, SETTINGS, scheduler=cluster.scheduler_address, progress=False, log=lambda m: None)
+        assert len(cluster.workers) == 2  # not shut down by the sweep
+    _assert_same_store(reference, path)
+
+
 def test_rerun_computes_only_what_is_missing_and_repairs_corrupt_files(reference, tmp_path):
     path = tmp_path / "store"
     S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=lambda m: None)
