@@ -16,7 +16,8 @@ Workers only compute; the driver writes every result, so workers need no shared 
 **Store** (a directory, e.g. ``data/book-alpha1``)::
 
     manifest.json                               settings, provenance, the grids requested
-    points/alpha_1.0/sigma_8.0/energy_16.025/chunk_00000.parquet   one file per finished task
+    points/alpha_1.0/sigma_8.0/energy_16.025/chunk_00000.parquet   one file per finished task ...
+    points/alpha_1.0/sigma_8.0/energy_16.025.parquet               ... merged into one per finished level
     levels/alpha_1.0/sigma_8.0/energy_16.025.parquet               one row per finished level
 
 Every file is written to a temporary name and renamed, so it is whole or absent.  A chunk file
@@ -298,6 +299,10 @@ class Store:
     def level_path(self, level: Level) -> Path:
         return self.path / "levels" / f"{level.name}.parquet"
 
+    def compact_path(self, level: Level) -> Path:
+        """All points of a finished level in one file (written by :meth:`compact_level`)."""
+        return self.path / "points" / f"{level.name}.parquet"
+
     def _stamp(self, level: Level, chunk: int | None) -> bytes:
         return json.dumps({"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "chunk": chunk,
                            "digest": self.settings.digest}, sort_keys=True).encode()
@@ -335,13 +340,46 @@ class Store:
             return None
         return table.to_pandas()
 
+    def read_compacted(self, level: Level) -> pd.DataFrame | None:
+        """All rows of a compacted level, or None if absent or invalid."""
+        return self._read_valid(self.compact_path(level), self._stamp(level, "all"), self.settings.n_points)
+
     def read_chunk(self, level: Level, chunk: int) -> pd.DataFrame | None:
-        """The rows of a finished task, or None if absent or invalid."""
-        return self._read_valid(self.chunk_path(level, chunk), self._stamp(level, chunk),
-                                self.settings.chunk_length(chunk))
+        """The rows of a finished task (from its own file or the compacted level), or None."""
+        df = self._read_valid(self.chunk_path(level, chunk), self._stamp(level, chunk),
+                              self.settings.chunk_length(chunk))
+        if df is not None:
+            return df
+        whole = self.read_compacted(level)
+        if whole is None:
+            return None
+        return whole[whole["chunk"] == chunk].reset_index(drop=True)
+
+    def done_chunks(self, level: Level) -> set[int]:
+        """The chunks of a level whose rows are stored and valid."""
+        if self.read_compacted(level) is not None:
+            return set(range(self.settings.n_chunks))
+        return {c for c in range(self.settings.n_chunks)
+                if self._read_valid(self.chunk_path(level, c), self._stamp(level, c),
+                                    self.settings.chunk_length(c)) is not None}
 
     def chunk_done(self, level: Level, chunk: int) -> bool:
         return self.read_chunk(level, chunk) is not None
+
+    def compact_level(self, level: Level, seconds: float = math.nan):
+        """Replace a finished level's chunk files by one file (Parquet's per-file overhead is ~15 kB).
+
+        The compacted file is written atomically before any chunk file is removed, so a crash in
+        between leaves both, and readers prefer the compacted file.
+        """
+        import shutil
+
+        parts = [self.read_chunk(level, c) for c in range(self.settings.n_chunks)]
+        if any(p is None for p in parts):
+            raise ValueError(f"level {level} is not finished")
+        self._write(pd.concat(parts, ignore_index=True), self.compact_path(level), self._stamp(level, "all"),
+                    {"ldpend_provenance": _provenance(), "ldpend_seconds": seconds})
+        shutil.rmtree(self.path / "points" / level.name, ignore_errors=True)
 
     def write_chunk(self, level: Level, chunk: int, df: pd.DataFrame, seconds: float = math.nan):
         self._write(df, self.chunk_path(level, chunk), self._stamp(level, chunk),
@@ -374,6 +412,9 @@ class Store:
     def chunk_seconds(self, level: Level) -> float:
         import pyarrow.parquet as pq
 
+        if self.read_compacted(level) is not None:
+            meta = pq.read_schema(self.compact_path(level)).metadata or {}
+            return float(json.loads(meta.get(b"ldpend_seconds", b"NaN")))
         total = 0.0
         for c in range(self.settings.n_chunks):
             meta = pq.read_schema(self.chunk_path(level, c)).metadata or {}
@@ -428,7 +469,8 @@ def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", schedul
         DoublePendulum(lv.alpha, lv.sigma).check_energy(lv.energy)
     store = Store.open(path, settings)
     store.record_grid(levels)
-    todo = [(lv, c) for lv in levels for c in range(settings.n_chunks) if not store.chunk_done(lv, c)]
+    done_before = {lv: store.done_chunks(lv) for lv in levels}
+    todo = [(lv, c) for lv in levels for c in range(settings.n_chunks) if c not in done_before[lv]]
     remaining = {lv: sum(1 for l2, _ in todo if l2 == lv) for lv in levels}
     n_total = len(levels) * settings.n_points
     n_todo = sum(settings.chunk_length(c) for _, c in todo)
@@ -436,8 +478,15 @@ def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", schedul
         f"{n_total - n_todo} points already stored, {n_todo} to compute in {len(todo)} tasks")
 
     def finish_level(lv):
+        seconds = store.chunk_seconds(lv)
         if not store.level_done(lv):
-            store.summarize_level(lv, store.chunk_seconds(lv))
+            store.summarize_level(lv, seconds)
+        if store.read_compacted(lv) is None:
+            store.compact_level(lv, seconds)
+        elif (store.path / "points" / lv.name).exists():  # a crash after compaction, before the cleanup
+            import shutil
+
+            shutil.rmtree(store.path / "points" / lv.name, ignore_errors=True)
 
     bar = tqdm(total=n_total, initial=n_total - n_todo, unit="pt", desc="sweep", disable=not progress,
                file=sys.stderr, smoothing=0.05)
@@ -479,8 +528,18 @@ def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", schedul
 
 
 def read_points(path) -> pd.DataFrame:
-    """Every stored point of a store, one row per point (all columns, α, σ, H0 included)."""
-    return _read_dir(Path(path) / "points", POINT_COLUMNS, ["alpha", "sigma", "energy", "index"])
+    """Every stored point of a store, one row per point (all columns, α, σ, H0 included).
+
+    A level's compacted file is preferred to its chunk files when both exist (a crash during
+    compaction), so no point is read twice.
+    """
+    folder = Path(path) / "points"
+    files = sorted(folder.rglob("*.parquet")) if folder.exists() else []
+    keep = [f for f in files if not (f.name.startswith("chunk_") and (f.parent.parent / f"{f.parent.name}.parquet").exists())]
+    if not keep:
+        return pd.DataFrame(columns=POINT_COLUMNS)
+    df = pd.concat([pd.read_parquet(f) for f in keep], ignore_index=True)
+    return df.sort_values(["alpha", "sigma", "energy", "index"], kind="stable").reset_index(drop=True)
 
 
 def read_levels(path) -> pd.DataFrame:
@@ -506,6 +565,6 @@ def sweep_status(path) -> pd.DataFrame:
         r["levels"] += 1
         r["levels_done"] += store.level_done(lv)
         r["chunks"] += store.settings.n_chunks
-        r["chunks_done"] += sum(store.chunk_done(lv, c) for c in range(store.settings.n_chunks))
+        r["chunks_done"] += len(store.done_chunks(lv))
     return pd.DataFrame(list(rows.values()), columns=["alpha", "sigma", "levels", "levels_done", "chunks",
                                                       "chunks_done"])

@@ -137,15 +137,31 @@ def test_rerun_computes_only_what_is_missing_and_repairs_corrupt_files(reference
     messages = []
     S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
     assert "0 to compute in 0 tasks" in messages[0]
-    chunk = S.Store(path, SETTINGS).chunk_path(LEVELS[1], 2)
-    data = chunk.read_bytes()
-    chunk.write_bytes(data[: len(data) // 2])  # a torn file
-    level_file = S.Store(path, SETTINGS).level_path(LEVELS[1])
-    level_file.write_bytes(b"not parquet")
+    store = S.Store(path, SETTINGS)
+    assert not list(path.rglob("chunk_*.parquet"))  # finished levels are compacted
+    merged = store.compact_path(LEVELS[1])
+    data = merged.read_bytes()
+    merged.write_bytes(data[: len(data) // 2])  # a torn file: the whole level is recomputed
+    store.level_path(LEVELS[1]).write_bytes(b"not parquet")
     messages = []
     S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
-    assert "2 to compute in 1 tasks" in messages[0]
+    assert "12 to compute in 6 tasks" in messages[0]
     _assert_same_store(reference, path)
+    # a crash during compaction leaves the merged file and some chunk files: read once, not twice
+    lv = LEVELS[0]
+    store.write_chunk(lv, 0, store.read_chunk(lv, 0))
+    pd.testing.assert_frame_equal(S.read_points(path), S.read_points(reference))
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
+    assert "0 to compute in 0 tasks" in messages[-1]
+
+
+def test_chunk_files_of_an_unfinished_level_are_kept_and_used(tmp_path):
+    path = tmp_path / "partial"
+    store = S.Store.open(path, SETTINGS)
+    lv = LEVELS[0]
+    store.write_chunk(lv, 0, S.run_task(SETTINGS, lv, 0))
+    assert store.done_chunks(lv) == {0}
+    assert store.read_compacted(lv) is None and len(S.read_points(path)) == 2
 
 
 def test_other_settings_are_refused_and_nothing_is_touched(reference, tmp_path):
