@@ -42,7 +42,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
-from scipy.signal import find_peaks
 
 from . import _validate
 from .indicators import INDICATORS
@@ -167,6 +166,7 @@ def histogram_threshold(values, *, bins=None, single_peak_level=None, min_promin
 
 def _peaks(counts, min_prominence):
     """Bin indices of the prominent peaks of the 3-bin smoothed histogram, most prominent first."""
+    from scipy.signal import find_peaks  # imported here: scipy.signal costs 0.5 s at import time
     c = counts.astype(float)
     if c.size < 3:
         return [int(np.argmax(c))]
