@@ -16,7 +16,6 @@ Usage:  python benchmarks/paper_mode_noise.py
 
 from __future__ import annotations
 
-import numpy as np
 import pandas as pd
 
 import ldpend as L

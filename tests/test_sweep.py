@@ -1,6 +1,5 @@
 """Sweeps: grids, deterministic tasks, Dask execution, the resumable store."""
 
-import math
 import os
 import signal
 import subprocess
