@@ -105,11 +105,41 @@ def median_time(fn, repeat=5):
     return float(np.median(times)), result
 
 
+def compare_lanes(n=40, repeat=3):
+    """Time solve_ensemble on the LD system for n points at alpha = sigma = 1, H0 = 20 on one thread."""
+    from ldpend.descriptors import angle_scale_cap, ld_rhs
+    from ldpend.integrate import solve, solve_ensemble
+
+    pend = L.DoublePendulum(1.0, 1.0)
+    pts = L.sample_section(pend, 20.0, n, seed=0)
+    y0 = np.zeros((n, 5))
+    y0[:, :4] = L.section_state(pend, 20.0, pts[:, 0], pts[:, 1])
+    params = np.array([pend.alpha, pend.beta, 0.5])
+    cap = angle_scale_cap("wrapped", 5)
+    numba.set_num_threads(1)
+    base = None
+    print(f"solve_ensemble, {n} trajectories (tau=700, rtol=1e-8, LD system), one thread, median of {repeat}:")
+    for lanes in (1, 2, 4, 8):
+        solve_ensemble(ld_rhs, y0[:2], params, TAU, lanes=lanes, scale_cap=cap)
+        t, (_, stats) = median_time(lambda: solve_ensemble(ld_rhs, y0, params, TAU, lanes=lanes, scale_cap=cap),
+                                    repeat)
+        base = base or t
+        print(f"  lanes={lanes}: {t:.3f} s, {t / stats[:, 1].sum() * 1e9:.1f} ns per RHS evaluation, "
+              f"speed-up over lanes=1: {base / t:.2f}x", flush=True)
+    t, runs = median_time(lambda: [solve(ld_rhs, y, params, TAU, scale_cap=cap) for y in y0], repeat)
+    nfev = sum(st["nfev"] for _, st in runs)
+    print(f"  solve() one by one (no lanes): {t:.3f} s, {t / nfev * 1e9:.1f} ns per RHS evaluation")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="three cases only, a smaller ensemble")
     ap.add_argument("--json", help="also write the results to this JSON file")
+    ap.add_argument("--lanes", action="store_true",
+                    help="only compare the interleaved lanes of solve_ensemble (1, 2, 4, 8) on one thread")
     args = ap.parse_args()
+    if args.lanes:
+        return compare_lanes()
     cases = CASES[::3] if args.quick else CASES
     n_threads = numba.get_num_threads()
     # compile (or load from the on-disk cache) before timing

@@ -82,8 +82,10 @@ _C = np.ascontiguousarray(_coef.C[:_NS])
 _E3 = np.ascontiguousarray(_coef.E3)
 _E5 = np.ascontiguousarray(_coef.E5)
 
-#: Default number of interleaved trajectories per thread in :func:`solve_ensemble` (measured
-#: best on the project's 2-core machines by ``benchmarks/bench_engine.py --lanes``).
+#: Default number of interleaved trajectories per thread in :func:`solve_ensemble`.  Measured with
+#: ``python benchmarks/bench_engine.py --lanes`` (40 LD trajectories, one thread, 2-core VM): 4 lanes
+#: are 1.3-1.7x faster than 1 lane and ~1.16x faster than calling :func:`solve` one by one; 8 lanes
+#: gain nothing more (``benchmarks/results/lanes.txt``).
 DEFAULT_LANES = 4
 
 _SAFETY = 0.9
@@ -761,8 +763,8 @@ def solve_ensemble(rhs, y0s, params, t1, *, t0=0.0, rtol=1e-8, atol=1e-8, max_st
     lanes : int
         Trajectories advanced together, interleaved stage by stage, by each thread (each with
         its own step size).  One trajectory's stages form a chain of dependent right-hand-side
-        evaluations whose latency, not arithmetic, bounds its speed; interleaving independent
-        trajectories lets the processor overlap them.  The results do not depend on it.
+        evaluations; interleaving independent trajectories lets the processor overlap some of
+        that work (measured gain in :data:`DEFAULT_LANES`).  The results do not depend on it.
     group : int, optional
         Trajectories per parallel task (default: ``2 * lanes``), handed to threads one task at a time.
 

@@ -363,9 +363,6 @@ class Store:
                 if self._read_valid(self.chunk_path(level, c), self._stamp(level, c),
                                     self.settings.chunk_length(c)) is not None}
 
-    def chunk_done(self, level: Level, chunk: int) -> bool:
-        return self.read_chunk(level, chunk) is not None
-
     def compact_level(self, level: Level, seconds: float = math.nan):
         """Replace a finished level's chunk files by one file (Parquet's per-file overhead is ~15 kB).
 
