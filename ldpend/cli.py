@@ -94,8 +94,11 @@ def _parser():
     ind.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
     ind.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance σ_i")
     ind.add_argument("--p", type=_float("p"), default=0.5, help="exponent of the LD p-norm, 0 < p <= 1")
+    ind.add_argument("--mode", choices=["paper", "fast"], default="paper",
+                     help="LD computation: paper (LD as a 5th equation under DOP853's error control) or "
+                          "fast (Taylor integration of the flow, cusp-aware quadrature; ldpend.fast)")
     ind.add_argument("--angles", choices=["wrapped", "raw"], default="wrapped",
-                     help="error scale of the angles (wrapped: |θ| capped at π; raw: as SciPy)")
+                     help="error scale of the angles in paper mode (wrapped: |θ| capped at π; raw: as SciPy)")
     ind.add_argument("--chunk", type=int, default=None, help="points per batch written to the partial file")
     ind.add_argument("--out", type=Path, required=True, help="output CSV file")
     ind.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
@@ -168,6 +171,7 @@ def _parser():
     sw.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
     sw.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance")
     sw.add_argument("--p", type=_float("p"), default=0.5, help="LD exponent")
+    sw.add_argument("--mode", choices=["paper", "fast"], default="paper", help="LD computation mode")
     sw.add_argument("--angles", choices=["wrapped", "raw"], default="wrapped", help="error scale of the angles")
     sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:port)")
     sw.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
@@ -290,11 +294,11 @@ def _cmd_indicators(args):
     theta1, p1 = _section_points(args, pend, energy)
     settings = {"command": "indicators", "alpha": pend.alpha, "sigma": pend.sigma, "energy": energy,
                 "tau": args.tau, "rtol": args.rtol, "atol": atol, "spacing": args.spacing, "p": args.p,
-                "angles": args.angles, "mode": "paper", "n_points": int(theta1.size), "ldpend": L.__version__}
+                "angles": args.angles, "mode": args.mode, "n_points": int(theta1.size), "ldpend": L.__version__}
 
     def compute(t, p):
         return L.chaos_indicators(pend, energy, t, p, tau=args.tau, spacing=args.spacing, rtol=args.rtol,
-                                  atol=atol, p=args.p, angles=args.angles)
+                                  atol=atol, p=args.p, angles=args.angles, mode=args.mode)
 
     table, partial_files = _run_resumable(args.out, settings, theta1, p1, _RESULT_COLUMNS,
                                           ["n_dirs", "status", "nfev"], compute, chunk, not args.no_progress,
@@ -405,7 +409,7 @@ def _cmd_sweep(args):
         _validate.positive_int("workers", args.workers)
     settings = S.SweepSettings.from_profile(
         args.profile, tau=args.tau, rtol=args.rtol, atol=args.rtol if args.atol is None else args.atol,
-        spacing=args.spacing, p=args.p, angles=args.angles, n_points=args.n_points, chunk_size=args.chunk_size,
+        spacing=args.spacing, p=args.p, angles=args.angles, mode=args.mode, n_points=args.n_points, chunk_size=args.chunk_size,
         seed=args.seed)
     levels = S.make_grid(alphas, sigmas, args.energies, n_below=args.n_below, n_above=args.n_above)
     summary = S.run_sweep(args.store, levels, settings, executor="serial" if args.serial else "dask",

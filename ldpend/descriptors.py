@@ -15,7 +15,9 @@ and :math:`\tau = 700` in the paper.
 adaptive error control (the LD is part of the error norm), the angles are integrated
 raw (unwrapped), and every trajectory is integrated on its own.  Its accuracy is
 limited by the square-root cusps of the integrand where a component of
-:math:`\mathbf f` vanishes; the fast-LD mode (issue 3) will remove that limit.
+:math:`\mathbf f` vanishes: the LD of a regular orbit is good to only 1e-5--1e-3 relative at
+rtol 1e-8.  ``mode="fast"`` (:mod:`ldpend.fast`) integrates the smooth flow alone with a
+Taylor method and does the quadrature across the cusps: 1e-8-level LD at the same tolerance.
 
 The paper does not say how its relative error control treated the angles, which wind to
 thousands of radians by τ = 700 at high energy.  With ``angles="raw"`` the error scale of
@@ -38,7 +40,9 @@ from .model import DoublePendulum, _energy_batch, rhs_kernel
 
 __all__ = ["lagrangian_descriptor", "ld_rhs", "LD_MODES", "ANGLE_MODES", "angle_scale_cap", "integrate_ld"]
 
-LD_MODES = ("paper",)
+#: How the LD integral is computed: "fast" (:mod:`ldpend.fast`: Taylor integration of the flow
+#: alone, cusp-aware quadrature) or "paper" (a fifth equation under DOP853's error control).
+LD_MODES = ("fast", "paper")
 #: How the error control treats the angles: "wrapped" caps |theta_i| at pi in the error scale
 #: (the tolerance of the angle mod 2*pi), "raw" uses the unwrapped angle as SciPy would.
 ANGLE_MODES = ("wrapped", "raw")
@@ -98,7 +102,14 @@ def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="
         H(final) - H(initial).
     """
     tau, p, rtol, atol = _check_common(pend, tau, p, rtol, atol, mode)
+    if angles not in ANGLE_MODES:
+        raise ValueError(f"angles must be one of {ANGLE_MODES}, got {angles!r}")
     states = _validate.states_2d("states", states)
+    max_steps = _validate.positive_int("max_steps", max_steps)
+    if mode == "fast":
+        from .fast import integrate_ld_fast
+
+        return integrate_ld_fast(pend, states, tau, p, min(rtol, atol), max_steps=max_steps)
     y0 = np.zeros((states.shape[0], 5))
     y0[:, :4] = states
     params = np.array([pend.alpha, pend.beta, p])
@@ -126,11 +137,13 @@ def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, 
     p : float
         Exponent of the p-norm integrand, :math:`0 < p \le 1` (paper: 1/2).
     rtol, atol : float
-        Tolerances of the DOP853 error control (paper: 1e-8).
-    mode : {"paper"}
+        Tolerances: of the DOP853 error control in the paper's mode (paper: 1e-8); the fast
+        mode's Taylor integrator takes the single tolerance ``min(rtol, atol)``.
+    mode : {"fast", "paper"}
         How the integral is computed (see the module docstring).
     angles : {"wrapped", "raw"}
-        Error scale of the angles (see the module docstring).
+        Error scale of the angles in the paper's mode (see the module docstring); the fast mode
+        integrates (cos θ, sin θ) and has no winding angles.
     max_steps : int
         Cap on step attempts per trajectory.
     on_failure : {"raise", "nan"}

@@ -109,6 +109,12 @@ class SweepSettings:
         _validate.tolerance("atol", self.atol)
         _validate.positive_scalar("spacing", self.spacing)
         _validate.ld_exponent(self.p)
+        from .descriptors import ANGLE_MODES, LD_MODES
+
+        if self.mode not in LD_MODES:
+            raise ValueError(f"mode must be one of {LD_MODES}, got {self.mode!r}")
+        if self.angles not in ANGLE_MODES:
+            raise ValueError(f"angles must be one of {ANGLE_MODES}, got {self.angles!r}")
         _validate.positive_int("n_points", self.n_points)
         _validate.positive_int("chunk_size", self.chunk_size)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:

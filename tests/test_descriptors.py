@@ -108,7 +108,7 @@ def test_failures_raise_or_give_flagged_nan():
 @pytest.mark.parametrize("kwargs,name", [
     ({"tau": 0.0}, "tau"), ({"tau": -700.0}, "tau"), ({"tau": math.nan}, "tau"),
     ({"p": 0.0}, "p"), ({"p": 1.5}, "p"), ({"rtol": 0.0}, "rtol"), ({"atol": 2.0}, "atol"),
-    ({"mode": "fast"}, "mode"), ({"angles": "degrees"}, "angles"), ({"on_failure": "ignore"}, "on_failure"),
+    ({"mode": "taylor"}, "mode"), ({"angles": "degrees"}, "angles"), ({"on_failure": "ignore"}, "on_failure"),
     ({"max_steps": 0}, "max_steps"),
 ])
 def test_bad_input(kwargs, name):

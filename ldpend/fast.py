@@ -1,0 +1,363 @@
+r"""The fast LD mode: a Taylor integrator for the smooth flow, a cusp-aware quadrature for the LD.
+
+The paper computes :math:`\mathcal L_f = \int_0^\tau \sum_i |f_i|^p\,dt` as a fifth equation
+under the same error control as the flow (``mode="paper"``, :mod:`ldpend.descriptors`); the
+square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="fast"``):
+
+1. **The flow alone is integrated**, by heyoka's adaptive Taylor method (Biscani & Izzo 2021,
+   order chosen from the tolerance, batch mode: ``BATCH`` trajectories advanced together in
+   SIMD lanes, each with its own step size), in the smooth variables
+   :math:`(\cos\theta_1, \sin\theta_1, \cos\theta_2, \sin\theta_2, p_1, p_2)`, so the tolerance
+   does not loosen as the angles wind (the same right-hand side as
+   :func:`ldpend.model.rhs_kernel`, with :math:`\Delta\theta` from the angle-difference formulas).
+   The step control sees only the flow, never the LD.
+2. **The integrand is sampled exactly**: the time axis is cut into panels of ``PANEL_STEPS``
+   mean Taylor steps (estimated on ``[0, 10]``), and heyoka's dense output (the Taylor
+   polynomial of each step) gives the state at the ``N_NODES`` Gauss--Legendre nodes of every
+   panel; the vector field is evaluated there.
+3. **The cusps are integrated, not stepped over**: :mod:`ldpend._quadrature` uses Gauss--Legendre
+   where :math:`|f_i|^p` is analytic on the panel and, on panels where :math:`f_i` vanishes or
+   nearly does, locates its zeros on the interpolating polynomial and integrates the pieces with
+   Gauss--Jacobi rules that carry the :math:`|t - t_0|^p` cusp (any :math:`0 < p \le 1`).
+
+heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it);
+this mode uses ``min(rtol, atol)``.  The integration statistics report Taylor steps in place of
+right-hand-side evaluations (``nfev``: steps, ``naccept``: steps, ``nreject``: 0; a Taylor step
+is never rejected).  Accuracy and cost against the paper's mode, SciPy and a converged reference:
+``benchmarks/fast_ld.py``.
+
+Reference: F. Biscani and D. Izzo, Revisiting high-order Taylor methods for astrodynamics and
+celestial mechanics, MNRAS 504 (2021) 2614.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+
+import numba as nb
+import numpy as np
+
+from . import _quadrature as _q
+from .integrate import MAX_STEPS, NOT_FINITE, SUCCESS
+from .model import _energy_batch
+
+__all__ = ["integrate_ld_fast", "quadrature", "BATCH", "N_NODES", "N_JACOBI", "PANEL_STEPS"]
+
+#: Trajectories per heyoka batch integrator (SIMD lanes; 4 doubles fill an AVX2 register).
+BATCH = 4
+#: Gauss--Legendre nodes per quadrature panel.
+N_NODES = 6
+#: Nodes of the Gauss--Jacobi rules on the pieces of a careful panel.
+N_JACOBI = 8
+#: Panel width in mean Taylor steps (estimated on the first ``PILOT_TIME`` time units).
+PANEL_STEPS = 4.0
+#: Panel counts are rounded up to a multiple of this (see :func:`_batch`).
+PANEL_QUANTUM = 64
+#: Time span of the pilot integration that sets the panel width.
+PILOT_TIME = 10.0
+#: A panel is integrated by the plain rule only if min |f_i| >= KAPPA max |f_i| on its nodes.
+KAPPA = 0.5
+#: Panels per call of the dense output (bounds the memory of one batch to a few MB).
+PANELS_PER_CHUNK = 2048
+
+_lock = threading.Lock()
+
+
+@contextlib.contextmanager
+def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
+    """Temporarily change the quadrature's resolution (for convergence studies and references).
+
+    >>> with quadrature(panel_steps=1.0, n_nodes=12, n_jacobi=16):   # a finer reference
+    ...     ld = lagrangian_descriptor(pend, states, mode="fast", rtol=1e-15, atol=1e-15)
+    """
+    global PANEL_STEPS, N_NODES, N_JACOBI
+    old = (PANEL_STEPS, N_NODES, N_JACOBI)
+    if panel_steps is not None:
+        PANEL_STEPS = float(panel_steps)
+    if n_nodes is not None:
+        N_NODES = int(n_nodes)
+    if n_jacobi is not None:
+        N_JACOBI = int(n_jacobi)
+    try:
+        yield
+    finally:
+        PANEL_STEPS, N_NODES, N_JACOBI = old
+_integrators: dict = {}
+
+
+def _system(hy):
+    c1, s1, c2, s2, p1, p2 = hy.make_vars("c1", "s1", "c2", "s2", "p1", "p2")
+    alpha, beta = hy.par[0], hy.par[1]
+    x = c1 * c2 + s1 * s2  # cos(theta1 - theta2)
+    s = s1 * c2 - c1 * s2  # sin(theta1 - theta2)
+    ax = alpha * x
+    det = beta - ax * ax
+    u = (p1 - ax * p2) / det
+    v = (beta * p2 - ax * p1) / det
+    k = alpha * s * u * v
+    return [(c1, -s1 * u), (s1, c1 * u), (c2, -s2 * v), (s2, c2 * v), (p1, -k - beta / alpha * s1), (p2, k - s2)]
+
+
+def _integrator(tol):
+    """One heyoka batch integrator per tolerance and thread (compiled once per process)."""
+    key = (tol, threading.get_ident())
+    with _lock:
+        ta = _integrators.get(key)
+        if ta is None:
+            try:
+                import heyoka as hy
+            except ImportError as exc:  # pragma: no cover - heyoka is a dependency
+                raise ImportError("mode='fast' needs heyoka (pip install heyoka)") from exc
+            init = np.zeros((6, BATCH))
+            init[0] = init[2] = 1.0
+            ta = hy.taylor_adaptive_batch(_system(hy), init, pars=np.ones((2, BATCH)) * [[1.0], [2.0]], tol=tol)
+            _integrators[key] = ta
+    return ta
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _field(c1, s1, c2, s2, p1, p2, alpha, beta):
+    """The vector field (theta1', theta2', p1', p2') in the (cos, sin) variables (real or complex)."""
+    x = c1 * c2 + s1 * s2
+    s = s1 * c2 - c1 * s2
+    ax = alpha * x
+    inv = 1.0 / (beta - ax * ax)
+    u = (p1 - ax * p2) * inv
+    v = (beta * p2 - ax * p1) * inv
+    k = alpha * s * u * v
+    return u, v, -k - (beta / alpha) * s1, k - s2
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _node_derivatives(st, g0, n_nodes, j, alpha, beta, scale, dfv):
+    """d f_i / dx at the nodes of one panel (x = panel coordinate, dt/dx = ``scale``).
+
+    The time derivative of the vector field along the flow, (J f)_i, from the chain rule on
+    the form of :func:`_field`: with D = beta - (alpha x)^2, x = cos(dth), s = sin(dth),
+    dth' = u - v, x' = -s dth', s' = x dth', D' = -2 alpha^2 x x',
+    u' = (p1' - alpha (x' p2 + x p2') - u D') / D,  v' = (beta p2' - alpha (x' p1 + x p1') - v D') / D,
+    k' = alpha (s' u v + s u' v + s u v'),  p1'' = -k' - (beta/alpha) cos(th1) u,  p2'' = k' - cos(th2) v.
+    (Checked against finite differences of the flow in the tests.)
+    """
+    ba = beta / alpha
+    for m in range(n_nodes):
+        g = g0 + m
+        c1 = st[g, 0, j]
+        s1 = st[g, 1, j]
+        c2 = st[g, 2, j]
+        s2 = st[g, 3, j]
+        p1 = st[g, 4, j]
+        p2 = st[g, 5, j]
+        x = c1 * c2 + s1 * s2
+        s = s1 * c2 - c1 * s2
+        ax = alpha * x
+        inv = 1.0 / (beta - ax * ax)
+        u = (p1 - ax * p2) * inv
+        v = (beta * p2 - ax * p1) * inv
+        k = alpha * s * u * v
+        q1 = -k - ba * s1
+        q2 = k - s2
+        w = u - v
+        xd = -s * w
+        sd = x * w
+        dd = -2.0 * alpha * ax * xd
+        ud = (q1 - alpha * (xd * p2 + x * q2) - u * dd) * inv
+        vd = (beta * q2 - alpha * (xd * p1 + x * q1) - v * dd) * inv
+        kd = alpha * (sd * u * v + s * ud * v + s * u * vd)
+        dfv[0, m] = ud * scale
+        dfv[1, m] = vd * scale
+        dfv[2, m] = (-kd - ba * c1 * u) * scale
+        dfv[3, m] = (kd - c2 * v) * scale
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, n_careful):
+    """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of lane ``j``.
+
+    ``st`` has shape ((k1 - k0) * n_nodes, 6, B): the states at the nodes of those panels.
+    """
+    lanes = ld.size
+    fv = np.empty((4, n_nodes))
+    dfv = np.empty((4, n_nodes))
+    data = np.empty(2 * n_nodes)
+    coef = np.empty(2 * n_nodes)
+    roots = np.empty(2 * n_nodes + 8)
+    work = np.empty((2, tx.shape[1]))
+    for j in range(lanes):
+        acc = 0.0
+        half = halves[j]
+        for k in range(k0, min(k1, n_panels[j])):
+            g0 = (k - k0) * n_nodes
+            for m in range(n_nodes):
+                g = g0 + m
+                f = _field(st[g, 0, j], st[g, 1, j], st[g, 2, j], st[g, 3, j], st[g, 4, j], st[g, 5, j],
+                           alpha, beta)
+                for i in range(4):
+                    fv[i, m] = f[i]
+            have_derivatives = False
+            for i in range(4):
+                lo = np.inf
+                hi = 0.0
+                pos = False
+                neg = False
+                for m in range(n_nodes):
+                    a = fv[i, m]
+                    if a > 0.0:
+                        pos = True
+                    elif a < 0.0:
+                        neg = True
+                    a = abs(a)
+                    lo = min(lo, a)
+                    hi = max(hi, a)
+                if (pos and neg) or lo < kappa * hi:
+                    if not have_derivatives:
+                        _node_derivatives(st, g0, n_nodes, j, alpha, beta, half, dfv)
+                        have_derivatives = True
+                    for m in range(n_nodes):
+                        data[m] = fv[i, m]
+                        data[n_nodes + m] = dfv[i, m]
+                    acc += half * _q.careful(hinv, data, xn, tx, tw, p, coef, roots, work)
+                    n_careful[j] += 1
+                else:
+                    sacc = 0.0
+                    for m in range(n_nodes):
+                        sacc += wn[m] * _q.powp(fv[i, m], p)
+                    acc += half * sacc
+        ld[j] += acc
+
+
+def _outcome_status(hy, res):
+    out = np.empty(len(res), dtype=np.int64)
+    for j, r in enumerate(res):
+        o = r[0]
+        if o == hy.taylor_outcome.time_limit or o == hy.taylor_outcome.success:
+            out[j] = SUCCESS
+        elif o == hy.taylor_outcome.step_limit:
+            out[j] = MAX_STEPS
+        else:
+            out[j] = NOT_FINITE
+    return out
+
+
+def _batch(pend, block, tau, p, tol, max_steps, rules):
+    """LD, final state, status and steps of one batch of ``BATCH`` states (runs in a worker thread).
+
+    Each lane has its own panel width, ``tau / n_j`` with ``n_j`` panels set by its own pilot
+    (rounded up to a multiple of ``PANEL_QUANTUM``, so that nearby initial conditions, such as a
+    point and its neighbours, share the panel grid and their quadrature errors cancel in the
+    indicators).  A lane's result never depends on the other lanes: the rows of lanes with
+    fewer panels continue past tau (that work is discarded).
+    """
+    import heyoka as hy
+
+    xn, wn, hinv, tx, tw = rules
+    nn = xn.size
+    ta = _integrator(tol)
+    y0 = np.empty((6, BATCH))
+    y0[0] = np.cos(block[:, 0])
+    y0[1] = np.sin(block[:, 0])
+    y0[2] = np.cos(block[:, 1])
+    y0[3] = np.sin(block[:, 1])
+    y0[4] = block[:, 2]
+    y0[5] = block[:, 3]
+    ta.pars[0] = pend.alpha
+    ta.pars[1] = pend.beta
+    # Pilot: each lane's mean step length on [0, PILOT_TIME] sets its panel width.
+    t_pilot = min(tau, PILOT_TIME)
+    ta.set_time(np.zeros(BATCH))
+    ta.state[:] = y0
+    ta.propagate_until(t_pilot, max_steps=max_steps)
+    pilot_steps = np.array([max(1, r[3]) for r in ta.propagate_res], dtype=np.float64)
+    n_panels = np.ceil(tau * pilot_steps / (PANEL_STEPS * t_pilot) / PANEL_QUANTUM).astype(np.int64)
+    n_panels = np.maximum(n_panels, 1) * PANEL_QUANTUM
+    widths = tau / n_panels
+    halves = 0.5 * widths
+    n_max = int(n_panels.max())
+    # Row layout of lane j: [0], the nodes of panels 0..n_j-1, tau, then nodes past tau up to n_max.
+    k = np.arange(n_max)[:, None, None]
+    nodes = (k * widths[None, None, :] + halves[None, None, :] * (xn[None, :, None] + 1.0)).reshape(-1, BATCH)
+    rows = np.empty((1 + n_max * nn + 1, BATCH))
+    rows[0] = 0.0
+    tau_row = 1 + n_panels * nn
+    for lane in range(BATCH):
+        r = tau_row[lane]
+        rows[1:r, lane] = nodes[:r - 1, lane]
+        rows[r, lane] = tau
+        rows[r + 1:, lane] = nodes[r - 1:, lane]
+    ta.set_time(np.zeros(BATCH))
+    ta.state[:] = y0
+    status = np.zeros(BATCH, dtype=np.int64)
+    steps = np.zeros(BATCH, dtype=np.int64)
+    ld = np.zeros(BATCH)
+    n_careful = np.zeros(BATCH, dtype=np.int64)
+    final = np.full((6, BATCH), np.nan)
+    for k0 in range(0, n_max, PANELS_PER_CHUNK):
+        k1 = min(n_max, k0 + PANELS_PER_CHUNK)
+        r0 = 1 + k0 * nn
+        r1 = 1 + k1 * nn if k1 < n_max else rows.shape[0]
+        # heyoka's grid starts at the current time of each lane (that row is dropped).
+        grid = np.ascontiguousarray(rows[r0 - 1:r1])
+        _, out = ta.propagate_grid(grid, max_steps=max_steps)
+        res = ta.propagate_res
+        steps += [r[3] for r in res]
+        status = np.where(status == SUCCESS, _outcome_status(hy, res), status)
+        if np.all(status != SUCCESS):
+            break
+        out = np.ascontiguousarray(out[1:])
+        _panels(out, k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA, ld,
+                n_careful)
+        for lane in range(BATCH):
+            if r0 <= tau_row[lane] < r1:
+                final[:, lane] = out[tau_row[lane] - r0, :, lane]
+    return ld, final, status, steps, n_careful
+
+
+def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=None):
+    """Fast-mode LD of each state (already validated, shape (n, 4)).
+
+    Batches of ``BATCH`` states run in ``workers`` threads (default: numba's thread count; heyoka
+    and the quadrature kernel release the GIL).  Returns ``(ld, final, stats, energy_drift)`` as
+    :func:`ldpend.descriptors.integrate_ld`.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    n = states.shape[0]
+    xn, wn, _, hinv, tx, tw = _q.rules(N_NODES, N_JACOBI, p)
+    rules = (xn, wn, hinv, tx, tw)
+    blocks = []
+    for start in range(0, n, BATCH):
+        lanes = min(BATCH, n - start)
+        block = np.empty((BATCH, 4))
+        block[:lanes] = states[start:start + lanes]
+        block[lanes:] = states[start + lanes - 1]  # padding lanes repeat the last state
+        blocks.append(block)
+    if workers is None:
+        workers = nb.get_num_threads()
+    workers = max(1, min(int(workers), len(blocks)))
+    if workers == 1:
+        results = [_batch(pend, b, tau, p, tol, max_steps, rules) for b in blocks]
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            results = list(pool.map(lambda b: _batch(pend, b, tau, p, tol, max_steps, rules), blocks))
+    ld = np.concatenate([r[0] for r in results])[:n]
+    yf = np.concatenate([r[1] for r in results], axis=1)[:, :n]
+    status = np.concatenate([r[2] for r in results])[:n]
+    steps = np.concatenate([r[3] for r in results])[:n]
+    final = np.empty((n, 4))
+    final[:, 0] = np.arctan2(yf[1], yf[0])
+    final[:, 1] = np.arctan2(yf[3], yf[2])
+    final[:, 2] = yf[4]
+    final[:, 3] = yf[5]
+    stats = np.zeros((n, 4), dtype=np.int64)
+    stats[:, 0] = status
+    stats[:, 1] = steps
+    stats[:, 2] = steps
+    drift = _energy_batch(np.ascontiguousarray(final), pend.alpha, pend.beta) - _energy_batch(
+        np.ascontiguousarray(states), pend.alpha, pend.beta)
+    bad = status != SUCCESS
+    ld[bad] = np.nan
+    final[bad] = np.nan
+    drift[bad] = np.nan
+    return ld, final, stats, drift
