@@ -28,8 +28,10 @@ import math
 import numba as nb
 import numpy as np
 
-#: Half-width (in panel coordinates) of the margin searched for zeros outside the panel.
+#: Width (in panel coordinates, the panel being [-1, 1]) of the margins searched for zeros
+#: outside the panel, and the number of pieces each margin is scanned in.
 ETA = 0.75
+N_MARGIN = 3
 
 
 def rules(n_nodes: int, n_jacobi: int, p: float):
@@ -186,6 +188,17 @@ def _add_root(roots, nr, r):
     return nr
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _scan_point(xn, q):
+    """Point q of the scan: N_MARGIN + 1 points on [-1 - ETA, -1], the nodes, N_MARGIN + 1 on [1, 1 + ETA]."""
+    n = xn.size
+    if q <= N_MARGIN:
+        return -1.0 - ETA + q * (ETA / N_MARGIN)
+    if q <= N_MARGIN + n:
+        return xn[q - N_MARGIN - 1]
+    return 1.0 + (q - N_MARGIN - n - 1) * (ETA / N_MARGIN)
+
+
 @nb.njit(cache=True, error_model="numpy")
 def _dip(coef, xa, xb, roots, nr):
     """If |P| has a minimum in (xa, xb) where P changes sign, add its two zeros to ``roots``."""
@@ -219,10 +232,11 @@ def careful(minv_t, data, xn, tx, tw, p, coef, roots, work):
 
     ``minv_t`` is :func:`rules`' ``vinv_t`` (``data``: the values at the nodes ``xn``, P of
     degree n - 1) or ``hinv_t`` (``data``: values then derivatives d/dx at the nodes, Hermite P
-    of degree 2n - 1).  Zeros are bracketed on the points ``-1 - ETA, -1, xn, 1, 1 + ETA`` by a sign change
-    of P, or by a sign change of P' where |P| has a local minimum that crosses zero (two close
-    zeros), and refined by the Illinois method.  ``coef`` (size of ``data``), ``roots`` (at
-    least ``2 * (xn.size + 3)`` floats) and ``work`` (shape (2, n_jacobi)) are work arrays.
+    of degree 2n - 1).  Zeros are bracketed by a sign change of P on the scan points
+    (``N_MARGIN`` pieces of each margin of width ``ETA``, and the nodes), or by a minimum of |P|
+    that crosses zero (two close zeros) in a margin piece or, when P keeps its sign on the panel,
+    next to the smallest node value; they are refined by safeguarded Newton.  ``coef`` (size of ``data``), ``roots`` (at
+    least ``2 * (xn.size + 2 * N_MARGIN + 2)`` floats) and ``work`` (shape (2, n_jacobi)) are work arrays.
     """
     nd = data.size
     n = xn.size
@@ -233,36 +247,29 @@ def careful(minv_t, data, xn, tx, tw, p, coef, roots, work):
         for k in range(nd):
             coef[k] += minv_t[m, k] * dm
     # Zeros of P on [-1 - ETA, 1 + ETA], ascending; zeros within 1e-12 of a panel end snap to it.
-    # Brackets: sign changes along -1 - ETA, -1, the nodes, 1, 1 + ETA.
     nr = 0
     n_inside = 0
+    n_pts = n + 2 + 2 * N_MARGIN
     xa = -1.0 - ETA
     fa = horner(coef, xa)
-    for q in range(n + 3):
-        if q == 0:
-            xb = -1.0
-        elif q <= n:
-            xb = xn[q - 1]
-        elif q == n + 1:
-            xb = 1.0
-        else:
-            xb = 1.0 + ETA
-        fb = data[q - 1] if 1 <= q <= n else horner(coef, xb)
+    for q in range(1, n_pts):
+        xb = _scan_point(xn, q)
+        fb = data[q - N_MARGIN - 1] if N_MARGIN < q <= N_MARGIN + n else horner(coef, xb)
         if fa == 0.0:
             nr = _add_root(roots, nr, xa)
         elif fb != 0.0 and (fa > 0.0) != (fb > 0.0):
             nr = _add_root(roots, nr, _root(coef, False, xa, xb, fa, fb))
-            if 1 <= q <= n + 1:
+            if N_MARGIN < q <= N_MARGIN + n + 1:
                 n_inside += 1
+        elif q <= N_MARGIN or q > N_MARGIN + n + 1:
+            # Two close zeros between two margin points leave no sign change: look for a minimum
+            # of |P| there that crosses zero.
+            nr = _dip(coef, xa, xb, roots, nr)
         xa = xb
         fa = fb
     if fa == 0.0:
         nr = _add_root(roots, nr, xa)
-    # Two close zeros between two sample points leave no sign change: look for a minimum of |P|
-    # that crosses zero in the margins and, if P keeps its sign on the panel, next to the
-    # smallest node value.
-    nr = _dip(coef, -1.0 - ETA, -1.0, roots, nr)
-    nr = _dip(coef, 1.0, 1.0 + ETA, roots, nr)
+    # The same inside the panel, when P keeps its sign there: next to the smallest node value.
     if n_inside == 0:
         m0 = 0
         for m in range(1, n):

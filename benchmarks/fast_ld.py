@@ -1,0 +1,375 @@
+"""Fast LD mode against the paper's mode, SciPy, heyoka's bare flow and a converged reference.
+
+Everything in one run, on a fixed set of points (``POINTS``: regular and chaotic orbits at
+alpha = 1, sigma = 1, H0 = 0, 5, 20 and alpha = 1, sigma = 8, H0 = -9, 20, 100; each labelled
+by SALI in this run, t_final = 3000).  Parts (``--part``, default all):
+
+accuracy
+    LD and D, R, C, S of every point by the paper's mode and the fast mode at rtol = atol = 1e-8
+    (and 1e-10), against a converged reference: the fast mode at tol 1e-15 with a finer
+    quadrature (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).  How we know it
+    converged: a second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node Jacobi) and
+    the paper's mode at rtol 1e-13 are printed beside it.
+cost
+    Wall time per point (five trajectories) on one thread and integrator work: SciPy
+    ``solve_ivp(DOP853)`` (one trajectory per (sigma, H0), NumPy right-hand side with the LD as
+    a fifth equation, times five), the paper's mode (numba DOP853), the fast mode, and the two
+    floors: the bare 4-D flow without LD by heyoka (same integrator and tolerance as the fast
+    mode: the issue's floor) and by ldpend's DOP853.  Then the core-hours of the paper's full
+    study and of the book's sweeps from the measured costs.
+classification
+    Ensembles of ``--n-class`` points at (alpha, sigma, H0) = (1, 1, 20) and (1, 8, 0): how often
+    the fast and the paper's modes agree per indicator (each with its own histogram threshold),
+    and a figure of where they disagree on the section.
+
+Usage:  python benchmarks/fast_ld.py [--part accuracy|cost|classification|all] [--n-class 500]
+Results: benchmarks/results/fast_ld_<part>.txt (and fast_ld_classification.png).
+No wall-clock time is asserted anywhere: this script only prints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+import pandas as pd
+
+import ldpend as L
+from ldpend import fast
+from ldpend.descriptors import integrate_ld
+
+RESULTS = Path(__file__).resolve().parent / "results"
+TAU = 700.0
+INDICATORS = ["D", "R", "C", "S"]
+
+# (alpha, sigma, H0, theta1, p1): drawn with sample_section(pend, H0, 30, seed=7) and
+# classified by SALI (t_final = 3000); none of 230 sampled points at sigma = 1, H0 = 0 is regular.
+POINTS = [
+    (1.0, 1.0, 0.0, 0.6767, -2.4235), (1.0, 1.0, 0.0, 1.1932, -2.4563),
+    (1.0, 1.0, 0.0, 0.6287, 2.5881), (1.0, 1.0, 0.0, 0.0110, 2.2255),
+    (1.0, 1.0, 5.0, 0.8007, -0.6214), (1.0, 1.0, 5.0, 0.2874, 0.4655), (1.0, 1.0, 5.0, 2.5646, -1.3639),
+    (1.0, 1.0, 20.0, 0.12, 0.55), (1.0, 1.0, 20.0, 0.33, 2.55), (1.0, 1.0, 20.0, 0.8407, 7.2960),
+    (1.0, 1.0, 20.0, 1.4646, 8.0027), (1.0, 1.0, 20.0, 0.0165, 6.1622),
+    (1.0, 1.0, 20.0, 2.5041, -0.6151), (1.0, 1.0, 20.0, 3.1275, 5.6142),
+    (1.0, 8.0, -9.0, 0.20, 0.50), (1.0, 8.0, -9.0, 0.1915, -3.4221), (1.0, 8.0, -9.0, 0.2401, 0.4539),
+    (1.0, 8.0, -9.0, 0.1273, 3.2272),
+    (1.0, 8.0, 20.0, 0.2874, 1.9122), (1.0, 8.0, 20.0, 1.5851, 2.4863), (1.0, 8.0, 20.0, 1.9768, 0.6561),
+    (1.0, 8.0, 20.0, 3.0748, 4.1824), (1.0, 8.0, 20.0, 0.0165, 14.9293),
+    (1.0, 8.0, 100.0, 1.9768, 1.2564), (1.0, 8.0, 100.0, 0.0371, -27.3745), (1.0, 8.0, 100.0, 1.5851, 4.7610),
+    (1.0, 8.0, 100.0, 1.5952, 33.0471), (1.0, 8.0, 100.0, 0.0165, 28.5875),
+]
+REF = dict(panel_steps=1.0, n_nodes=12, n_jacobi=16)
+REF2 = dict(panel_steps=2.0, n_nodes=8, n_jacobi=12)
+
+
+def header(title):
+    return (f"# {title}\n# ldpend {L.__version__}, numba {numba.__version__}, heyoka {_heyoka_version()}, "
+            f"{platform.processor() or platform.machine()}, {numba.get_num_threads()} numba thread(s), "
+            f"tau = {TAU:g}\n")
+
+
+def _heyoka_version():
+    import heyoka
+
+    return heyoka.__version__
+
+
+def groups():
+    df = pd.DataFrame(POINTS, columns=["alpha", "sigma", "H0", "theta1", "p1"])
+    return df.groupby(["alpha", "sigma", "H0"], sort=False)
+
+
+def indicators(mode, rtol, quad=None):
+    """chaos_indicators of every point, one (alpha, sigma, H0) group at a time, on one thread."""
+    frames = []
+    for (alpha, sigma, energy), g in groups():
+        pend = L.DoublePendulum(alpha, sigma)
+        t0 = time.perf_counter()
+        if quad is None:
+            df = L.chaos_indicators(pend, energy, g.theta1.to_numpy(), g.p1.to_numpy(), mode=mode, rtol=rtol, atol=rtol)
+        else:
+            with fast.quadrature(**quad):
+                df = L.chaos_indicators(pend, energy, g.theta1.to_numpy(), g.p1.to_numpy(), mode=mode, rtol=rtol,
+                                        atol=rtol)
+        df["seconds_per_point"] = (time.perf_counter() - t0) / len(g)
+        df.insert(0, "H0", energy)
+        df.insert(0, "sigma", sigma)
+        df.insert(0, "alpha", alpha)
+        frames.append(df)
+    return pd.concat(frames, ignore_index=True)
+
+
+def sali_labels():
+    out = []
+    for (alpha, sigma, energy), g in groups():
+        pend = L.DoublePendulum(alpha, sigma)
+        s = L.sali(pend, energy, g.theta1.to_numpy(), g.p1.to_numpy(), t_final=3000.0)
+        out.extend(np.where(s["chaotic"], "chaotic", "regular"))
+    return np.array(out)
+
+
+def part_accuracy():
+    numba.set_num_threads(1)
+    label = sali_labels()
+    ref = indicators("fast", 1e-15, REF)
+    ref2 = indicators("fast", 1e-14, REF2)
+    lines = [header("Accuracy: LD and indicators against a converged reference")]
+    lines.append("# reference: fast mode, tol 1e-15, quadrature " + str(REF) + "; check: fast tol 1e-14, "
+                 + str(REF2) + ", and the paper's mode at rtol 1e-13 (LD only)\n")
+    paper13 = []
+    for (alpha, sigma, energy), g in groups():
+        pend = L.DoublePendulum(alpha, sigma)
+        st = L.section_state(pend, energy, g.theta1.to_numpy(), g.p1.to_numpy())
+        paper13.append(L.lagrangian_descriptor(pend, st, mode="paper", rtol=1e-13, atol=1e-13))
+    paper13 = np.concatenate(paper13)
+    runs = {("paper", 1e-8): indicators("paper", 1e-8), ("fast", 1e-8): indicators("fast", 1e-8),
+            ("paper", 1e-10): indicators("paper", 1e-10), ("fast", 1e-10): indicators("fast", 1e-10)}
+    rows = []
+    for i in range(len(POINTS)):
+        r = {"point": f"s={POINTS[i][1]:g} H0={POINTS[i][2]:g} ({POINTS[i][3]}, {POINTS[i][4]})", "SALI": label[i],
+             "LD_ref": ref.LD[i], "ref2": abs(ref2.LD[i] / ref.LD[i] - 1), "paper13": abs(paper13[i] / ref.LD[i] - 1)}
+        for (mode, rtol), df in runs.items():
+            r[f"{mode}{-int(round(math.log10(rtol)))}"] = abs(df.LD[i] / ref.LD[i] - 1)
+        rows.append(r)
+    t = pd.DataFrame(rows)
+    pd.set_option("display.width", 250)
+    lines.append("## LD: relative difference from the reference\n")
+    lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.2e}" if abs(x) < 100 else f"{x:.6f}") + "\n")
+    reg = label == "regular"
+    lines.append(f"\nregular orbits ({reg.sum()}): max LD error  ref2 {t.ref2[reg].max():.1e}, paper@1e-13 "
+                 f"{t.paper13[reg].max():.1e}, paper@1e-8 {t.paper8[reg].max():.1e}, fast@1e-8 {t.fast8[reg].max():.1e}, "
+                 f"paper@1e-10 {t.paper10[reg].max():.1e}, fast@1e-10 {t.fast10[reg].max():.1e}\n")
+    lines.append("\n## Indicators of regular orbits: value / reference value (target: within a factor 2)\n")
+    rows = []
+    for i in np.flatnonzero(reg):
+        r = {"point": t.point[i]}
+        for k in INDICATORS:
+            r[f"{k}_ref"] = ref[k][i]
+            r[f"{k}_ref2"] = ref2[k][i] / ref[k][i]
+            for (mode, rtol), df in runs.items():
+                if rtol == 1e-8:
+                    r[f"{k}_{mode}8"] = df[k][i] / ref[k][i]
+        rows.append(r)
+    q = pd.DataFrame(rows)
+    lines.append(q.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
+    for mode in ("paper8", "fast8", "ref2"):
+        worst = {k: np.exp(np.abs(np.log(q[f"{k}_{mode}"]))).max() for k in INDICATORS}
+        lines.append(f"worst factor from the reference, {mode}: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()) + "\n")
+    lines.append("\n## Chaotic orbits: LD relative difference (only the classification is meaningful)\n")
+    ch = ~reg
+    lines.append(f"fast@1e-8 median {np.median(t.fast8[ch]):.1e}, paper@1e-8 median {np.median(t.paper8[ch]):.1e}, "
+                 f"ref2 median {np.median(t.ref2[ch]):.1e}\n")
+    write("accuracy", lines)
+
+
+def scipy_trajectory(pend, state, rtol=1e-8):
+    from scipy.integrate import solve_ivp
+
+    alpha, beta = pend.alpha, pend.beta
+
+    def fun(t, y):
+        th, p = y[:2], y[2:4]
+        d = th[0] - th[1]
+        x = np.cos(d)
+        binv = np.array([[1.0, -alpha * x], [-alpha * x, beta]]) / (beta - alpha**2 * x**2)
+        w = binv @ p
+        k = alpha * np.sin(d) * w[0] * w[1]
+        pdot = np.array([-k, k]) - np.array([beta / alpha * np.sin(th[0]), np.sin(th[1])])
+        f = np.concatenate([w, pdot])
+        return np.append(f, np.sum(np.sqrt(np.abs(f))))
+
+    y0 = np.append(state, 0.0)
+    assert np.allclose(fun(0.0, y0)[:4], pend.vector_field(state))
+    t0 = time.perf_counter()
+    sol = solve_ivp(fun, (0.0, TAU), y0, method="DOP853", rtol=rtol, atol=rtol)
+    return time.perf_counter() - t0, sol.nfev
+
+
+def heyoka_floor(pend, states, tol):
+    """The bare flow by heyoka, batch mode, same variables and tolerance as the fast mode."""
+    ta = fast._integrator(tol)
+    n = states.shape[0]
+    steps = 0
+    t0 = time.perf_counter()
+    for start in range(0, n, fast.BATCH):
+        block = np.empty((fast.BATCH, 4))
+        lanes = min(fast.BATCH, n - start)
+        block[:lanes] = states[start:start + lanes]
+        block[lanes:] = states[start + lanes - 1]
+        y0 = np.array([np.cos(block[:, 0]), np.sin(block[:, 0]), np.cos(block[:, 1]), np.sin(block[:, 1]),
+                       block[:, 2], block[:, 3]])
+        ta.pars[0] = pend.alpha
+        ta.pars[1] = pend.beta
+        ta.set_time(np.zeros(fast.BATCH))
+        ta.state[:] = y0
+        ta.propagate_until(TAU)
+        steps += sum(r[3] for r in ta.propagate_res[:lanes])
+    return time.perf_counter() - t0, steps
+
+
+def dop853_floor(pend, states, rtol):
+    from ldpend.descriptors import angle_scale_cap
+    from ldpend.integrate import solve_ensemble
+    from ldpend.model import pendulum_rhs
+
+    params = np.array([pend.alpha, pend.beta])
+    t0 = time.perf_counter()
+    _, stats = solve_ensemble(pendulum_rhs, states, params, TAU, rtol=rtol, atol=rtol,
+                              scale_cap=angle_scale_cap("wrapped", 4))
+    return time.perf_counter() - t0, int(stats[:, 1].sum())
+
+
+def five_states(pend, energy, theta1, p1):
+    """The centre and its (valid) neighbours, as chaos_indicators integrates them."""
+    from ldpend.section import neighbours
+
+    c = L.section_state(pend, energy, theta1, p1)
+    nb_states, valid = neighbours(pend, energy, np.atleast_1d(theta1), np.atleast_1d(p1), 1e-4)
+    return np.concatenate([np.atleast_2d(c), nb_states[valid]])
+
+
+def best_of(fn, repeat=3):
+    best = None
+    for _ in range(repeat):
+        out = fn()
+        if best is None or out[0] < best[0]:
+            best = out
+    return best
+
+
+def part_cost():
+    numba.set_num_threads(1)
+    rtol = 1e-8
+    lines = [header("Cost per point (five trajectories), one thread, rtol = atol = 1e-8")]
+    rows = []
+    warm = L.DoublePendulum(1.0, 1.0)
+    integrate_ld(warm, five_states(warm, 20.0, 0.12, 0.55), mode="fast")
+    integrate_ld(warm, five_states(warm, 20.0, 0.12, 0.55), mode="paper")
+    for (alpha, sigma, energy), g in groups():
+        pend = L.DoublePendulum(alpha, sigma)
+        states = np.concatenate([five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)])
+        npts = len(g)
+        t_paper, _, st_paper, _ = best_of(lambda: _timed(integrate_ld, pend, states, "paper", rtol))
+        t_fast, _, st_fast, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
+        t_fast10, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", 1e-10))
+        t_hy, steps_hy = best_of(lambda: heyoka_floor(pend, states, rtol))
+        t_dop, nfev_dop = best_of(lambda: dop853_floor(pend, states, rtol))
+        t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
+        per = states.shape[0] / npts  # trajectories per point (5 unless a neighbour left the shell)
+        rows.append({
+            "sigma": sigma, "H0": energy, "points": npts,
+            "scipy_ms": 1e3 * t_sp * per, "paper_ms": 1e3 * t_paper / npts, "fast_ms": 1e3 * t_fast / npts,
+            "fast_1e-10_ms": 1e3 * t_fast10 / npts,
+            "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
+            "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
+            "nfev_scipy": nfev_sp, "nfev_paper": st_paper[:, 1].mean(), "steps_fast": st_fast[:, 1].mean(),
+            "steps_floor": steps_hy / states.shape[0], "nfev_dop853_floor": nfev_dop / states.shape[0],
+        })
+    t = pd.DataFrame(rows)
+    pd.set_option("display.width", 250)
+    lines.append("(times per point; nfev/steps per trajectory; SciPy: one trajectory timed once, times the "
+                 "trajectories per point)\n")
+    lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
+    tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms"]].mul(t.points, axis=0).sum()
+    n = t.points.sum()
+    lines.append(f"\nall {n} points: mean ms/point  scipy {tot.scipy_ms / n:.4g}, paper {tot.paper_ms / n:.4g}, "
+                 f"fast {tot.fast_ms / n:.4g}, heyoka floor {tot.floor_heyoka_ms / n:.4g}, dop853 floor "
+                 f"{tot.floor_dop853_ms / n:.4g}\n")
+    lines.append(f"ratios of the totals: scipy/fast {tot.scipy_ms / tot.fast_ms:.1f}x, paper/fast "
+                 f"{tot.paper_ms / tot.fast_ms:.2f}x, fast/heyoka floor {tot.fast_ms / tot.floor_heyoka_ms:.2f}x, "
+                 f"fast/dop853 floor {tot.fast_ms / tot.floor_dop853_ms:.2f}x\n")
+    lines.append(f"targets: scipy/fast >= 400 ({'met' if tot.scipy_ms / tot.fast_ms >= 400 else 'NOT met'}), "
+                 f"paper/fast >= 3 ({'met' if tot.paper_ms / tot.fast_ms >= 3 else 'NOT met'}), "
+                 f"fast/floor <= 1.5 ({'met' if tot.fast_ms / tot.floor_heyoka_ms <= 1.5 else 'NOT met'})\n")
+    # Scale: the stored paper-mode sweep (data/alpha1_sigma8_n200) measured 156 ms per point over all
+    # 170 levels; the fast mode's cost there is that times fast/paper measured here.
+    paper_sweep_s = 0.156
+    ratio = tot.fast_ms / tot.paper_ms
+    full = 81 * 170 * 10_000
+    book = 9 * 170 * 200
+    lines.append("\n## Scale (core-hours), from the stored sweep's 156 ms/point (paper mode, alpha = 1, sigma = 8, "
+                 "all 170 levels) and the fast/paper ratio measured above\n")
+    for name, npts in (("paper's full study (81 pairs x 170 levels x 1e4 points)", full),
+                       ("book: alpha = 1, 9 sigma_j x 170 levels x 200 points", book)):
+        lines.append(f"{name}: paper mode {npts * paper_sweep_s / 3600:.4g}, fast mode "
+                     f"{npts * paper_sweep_s * ratio / 3600:.4g}\n")
+    write("cost", lines)
+
+
+def _timed(fn, pend, states, mode, rtol):
+    t0 = time.perf_counter()
+    ld, final, stats, drift = fn(pend, states, mode=mode, rtol=rtol, atol=rtol)
+    return time.perf_counter() - t0, ld, stats, drift
+
+
+def part_classification(n_class):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lines = [header(f"Classification: fast vs paper mode on {n_class}-point ensembles, rtol = 1e-8")]
+    cases = [(1.0, 1.0, 20.0), (1.0, 8.0, 0.0)]
+    fig, axes = plt.subplots(len(cases), 4, figsize=(16, 4 * len(cases)), squeeze=False)
+    for row, (alpha, sigma, energy) in enumerate(cases):
+        pend = L.DoublePendulum(alpha, sigma)
+        pts = L.sample_section(pend, energy, n_class, seed=1)
+        res = {}
+        secs = {}
+        for mode in ("paper", "fast"):
+            t0 = time.perf_counter()
+            res[mode] = L.chaos_indicators(pend, energy, pts[:, 0], pts[:, 1], mode=mode)
+            secs[mode] = time.perf_counter() - t0
+        lines.append(f"\n## alpha = {alpha:g}, sigma = {sigma:g}, H0 = {energy:g}: {n_class} points; wall time "
+                     f"({numba.get_num_threads()} threads) paper {secs['paper']:.1f} s, fast {secs['fast']:.1f} s\n")
+        for j, k in enumerate(INDICATORS):
+            cl = {m: L.classify(res[m][k].to_numpy()) for m in res}
+            agree = np.mean(cl["paper"] == cl["fast"])
+            frac = {m: np.mean(cl[m]) for m in cl}
+            lines.append(f"{k}: agreement {agree:.3f}; chaotic fraction paper {frac['paper']:.3f}, fast "
+                         f"{frac['fast']:.3f}; disagreements {int((cl['paper'] != cl['fast']).sum())}\n")
+            ax = axes[row, j]
+            same = cl["paper"] == cl["fast"]
+            ax.scatter(pts[same, 0], pts[same, 1], s=4, c=np.where(cl["fast"][same], "tab:red", "tab:blue"), alpha=0.4)
+            ax.scatter(pts[~same, 0], pts[~same, 1], s=30, facecolors="none", edgecolors="k",
+                       label="modes disagree")
+            ax.set_title(f"{k}: α={alpha:g} σ={sigma:g} H0={energy:g}, agree {agree:.3f}")
+            ax.set_xlabel("θ1")
+            ax.set_ylabel("p1")
+            if j == 0:
+                ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle("Fast vs paper mode: red/blue = chaotic/regular (both agree), black circles = disagreement")
+    fig.tight_layout()
+    RESULTS.mkdir(exist_ok=True)
+    fig.savefig(RESULTS / "fast_ld_classification.png", dpi=80)
+    write("classification", lines)
+
+
+def write(part, lines):
+    RESULTS.mkdir(exist_ok=True)
+    text = "".join(lines)
+    (RESULTS / f"fast_ld_{part}.txt").write_text(text)
+    print(text)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--part", choices=["accuracy", "cost", "classification", "all"], default="all")
+    ap.add_argument("--n-class", type=int, default=500, help="points per ensemble of the classification part")
+    args = ap.parse_args()
+    if args.part in ("accuracy", "all"):
+        part_accuracy()
+    if args.part in ("cost", "all"):
+        part_cost()
+    if args.part in ("classification", "all"):
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        part_classification(args.n_class)
+
+
+if __name__ == "__main__":
+    main()

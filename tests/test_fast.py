@@ -1,0 +1,220 @@
+"""The fast LD mode: its quadrature, its derivatives, and its LD against converged references."""
+
+import math
+import warnings
+
+import mpmath as mp
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import ldpend as L
+from ldpend import _quadrature as Q
+from ldpend import fast
+from ldpend.model import rhs_kernel
+
+# Converged LDs (tau = 700, p = 1/2) of two regular orbits: the fast mode at tol 1e-15 with the fine
+# quadrature of benchmarks/fast_ld.py (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).
+# A second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node rules) agrees to 3e-11 and the
+# paper's mode at rtol 1e-13 (DOP853, a different integrator and quadrature) to 7e-8 and 3e-8
+# (benchmarks/results/fast_ld_accuracy.txt).
+REFERENCE = [
+    (1.0, 8.0, -9.0, 0.2, 0.5, 2101.0800219),
+    (1.0, 1.0, 20.0, 0.12, 0.55, 6785.0864913),
+]
+
+
+def _state(alpha, sigma, energy, th, p1):
+    pend = L.DoublePendulum(alpha, sigma)
+    return pend, np.atleast_2d(L.section_state(pend, energy, th, p1))
+
+
+@pytest.fixture(scope="module")
+def references():
+    out = []
+    for alpha, sigma, energy, th, p1, approx in REFERENCE:
+        pend, s = _state(alpha, sigma, energy, th, p1)
+        with fast.quadrature(panel_steps=1.0, n_nodes=12, n_jacobi=16):
+            ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
+        assert ld == pytest.approx(approx, rel=1e-9)  # the stored value: the reference did not drift
+        out.append((pend, s, ld))
+    return out
+
+
+# ---------------------------------------------------------------- the vector field and its derivative
+
+def test_field_matches_model():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        alpha, beta = rng.uniform(0.1, 4.0), rng.uniform(1.1, 9.0)
+        y = np.array([rng.uniform(-7, 7), rng.uniform(-7, 7), rng.normal(0, 3), rng.normal(0, 3)])
+        want = np.empty(4)
+        rhs_kernel(y, alpha, beta, want)
+        got = fast._field(math.cos(y[0]), math.sin(y[0]), math.cos(y[1]), math.sin(y[1]), y[2], y[3], alpha, beta)
+        np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
+
+
+def test_node_derivatives_match_finite_differences_of_the_flow():
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        alpha, beta = rng.uniform(0.2, 3.0), rng.uniform(1.2, 6.0)
+        th = rng.uniform(-3, 3, 2)
+        y = np.array([math.cos(th[0]), math.sin(th[0]), math.cos(th[1]), math.sin(th[1]), rng.normal(), rng.normal()])
+        f = np.array(fast._field(*y, alpha, beta))
+        ydot = np.array([-y[1] * f[0], y[0] * f[0], -y[3] * f[1], y[2] * f[1], f[2], f[3]])
+        h = 1e-4 / max(1.0, np.abs(ydot).max())
+
+        def field(t):
+            return np.array(fast._field(*(y + t * ydot), alpha, beta))
+
+        fd = (8 * (field(h) - field(-h)) - (field(2 * h) - field(-2 * h))) / (12 * h)  # 4th-order central
+        d = np.zeros((4, 1))
+        fast._node_derivatives(y.reshape(1, 6, 1), 0, 1, 0, alpha, beta, 1.0, d)
+        np.testing.assert_allclose(d[:, 0], fd, rtol=1e-7, atol=1e-9 * np.abs(fd).max())
+
+
+# ---------------------------------------------------------------- the cusp-aware quadrature
+
+def _reference_integral(f, roots, p):
+    pts = sorted({-1.0, 1.0, *[r for r in roots if -1.0 < r < 1.0]})
+    mp.mp.dps = 30
+    return float(mp.quad(lambda x: abs(f(x)) ** p, pts))
+
+
+def _careful(f, df, p, hermite):
+    n = 6 if hermite else 8
+    xn, wn, vinv_t, hinv_t, tx, tw = Q.rules(n, 12, p)
+    data = np.concatenate([f(xn), df(xn)]) if hermite else f(xn)
+    return Q.careful(hinv_t if hermite else vinv_t, data, xn, tx, tw, p, np.empty(data.size), np.empty(64),
+                     np.empty((2, 12)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(r1=st.floats(-2.0, 2.0), gap=st.floats(1e-4, 3.0), c=st.floats(0.2, 5.0), p=st.sampled_from([0.3, 0.5, 1.0]),
+       hermite=st.booleans())
+def test_careful_matches_mpmath(r1, gap, c, p, hermite):
+    r2 = r1 + gap
+
+    def f(x):
+        return c * (x - r1) * (x - r2) * (1.0 + 0.3 * x)
+
+    def df(x):
+        return c * ((x - r2) * (1.0 + 0.3 * x) + (x - r1) * (1.0 + 0.3 * x) + 0.3 * (x - r1) * (x - r2))
+
+    got = _careful(f, df, p, hermite)
+    want = _reference_integral(f, [r1, r2], p)
+    assert got == pytest.approx(want, rel=1e-9)
+
+
+@pytest.mark.parametrize("roots", [(-1.0, 0.3), (0.2, 1.0), (1.0 + 1e-9, 1.5), (-1.0 - 1e-6, -1.0 + 1e-6),
+                                   (0.5, 0.5 + 1e-7), (1.05, 1.1), (-1.3, -1.02)])
+def test_careful_hard_cases(roots):
+    """Zeros at the panel ends, just outside them, and close pairs (a near-tangency)."""
+    r1, r2 = roots
+
+    def f(x):
+        return (x - r1) * (x - r2) * (2.0 - x)
+
+    def df(x):
+        return (x - r2) * (2.0 - x) + (x - r1) * (2.0 - x) - (x - r1) * (x - r2)
+
+    want = _reference_integral(f, [r1, r2], 0.5)
+    assert _careful(f, df, 0.5, True) == pytest.approx(want, rel=1e-9)
+
+
+def test_careful_without_zeros_is_the_gauss_rule():
+    def f(x):
+        return 3.0 + x + 0.1 * x * x
+
+    want = _reference_integral(f, [], 0.5)
+    assert _careful(f, lambda x: 1.0 + 0.2 * x, 0.5, True) == pytest.approx(want, rel=1e-13)
+
+
+# ---------------------------------------------------------------- the LD against converged references
+
+def test_fast_ld_against_converged_reference(references):
+    """Measured (benchmarks/results/fast_ld_accuracy.txt): 7e-11 and 5e-8 at tol 1e-8, 3e-10 and
+    2e-9 at 1e-10; the paper's mode at 1e-8 is off by 3e-5 and 3e-4."""
+    for (pend, s, ref), bound8, bound10 in zip(references, (1e-9, 2e-7), (1e-9, 1e-8)):
+        ld8 = L.lagrangian_descriptor(pend, s, mode="fast")[0]
+        ld10 = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-10, atol=1e-10)[0]
+        assert abs(ld8 / ref - 1) < bound8
+        assert abs(ld10 / ref - 1) < bound10
+        paper = L.lagrangian_descriptor(pend, s, mode="paper")[0]
+        assert abs(paper / ref - 1) > 10 * abs(ld8 / ref - 1)  # the cusps cost the paper's mode accuracy
+
+
+def test_default_quadrature_is_converged(references):
+    """The default quadrature's own error (at tol 1e-15, so the integration error is negligible):
+    measured 1.4e-10 and 4.6e-9, at most the integration error at tol 1e-8 (7e-11 and 5e-8)."""
+    for (pend, s, ref), bound in zip(references, (1e-9, 1e-8)):
+        ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
+        assert abs(ld / ref - 1) < bound
+
+
+def test_paper_mode_at_tight_tolerance_agrees_with_the_reference(references):
+    pend, s, ref = references[0]
+    ld = L.lagrangian_descriptor(pend, s, mode="paper", rtol=1e-13, atol=1e-13)[0]
+    assert abs(ld / ref - 1) < 2e-7
+
+
+@pytest.mark.parametrize("p", [0.3, 1.0])
+def test_general_exponent_agrees_with_paper_mode(p):
+    """Other exponents p of the p-norm: fast mode at 1e-12 vs the paper's mode at 1e-12."""
+    pend, s = _state(1.0, 8.0, -9.0, 0.2, 0.5)
+    a = L.lagrangian_descriptor(pend, s, p=p, mode="fast", rtol=1e-12, atol=1e-12)[0]
+    b = L.lagrangian_descriptor(pend, s, p=p, mode="paper", rtol=1e-12, atol=1e-12)[0]
+    assert a == pytest.approx(b, rel=1e-6)
+
+
+def test_lanes_and_threads_are_independent():
+    """A trajectory's LD does not depend on the states batched with it nor on the thread count."""
+    pend = L.DoublePendulum(1.0, 1.0)
+    pts = L.sample_section(pend, 20.0, 9, seed=5)
+    states = L.section_state(pend, 20.0, pts[:, 0], pts[:, 1])
+    alone = np.array([L.lagrangian_descriptor(pend, s, mode="fast")[0] for s in states[:3]])
+    ld1, _, _, _ = fast.integrate_ld_fast(pend, states, 700.0, 0.5, 1e-8, workers=1)
+    ld2, _, _, _ = fast.integrate_ld_fast(pend, states[::-1].copy(), 700.0, 0.5, 1e-8, workers=2)
+    np.testing.assert_array_equal(ld1[:3], alone)
+    np.testing.assert_array_equal(ld1, ld2[::-1])
+
+
+def test_fast_indicators_of_regular_orbits_near_converged():
+    """D, R, C, S of regular orbits at tol 1e-8 within a factor 1.5 of the converged values
+    (the paper's mode misses R and S there by 10-10^4; benchmarks/results/fast_ld_accuracy.txt)."""
+    for alpha, sigma, energy, th, p1, _ in REFERENCE:
+        pend = L.DoublePendulum(alpha, sigma)
+        got = L.chaos_indicators(pend, energy, [th], [p1], mode="fast")
+        with fast.quadrature(panel_steps=2.0, n_nodes=8, n_jacobi=12):
+            ref = L.chaos_indicators(pend, energy, [th], [p1], mode="fast", rtol=1e-14, atol=1e-14)
+        assert got.attrs["mode"] == "fast"
+        for k in ("D", "R", "C", "S"):
+            ratio = got[k].iloc[0] / ref[k].iloc[0]
+            assert 1 / 1.5 < ratio < 1.5, (k, ratio)
+
+
+def test_energy_is_conserved():
+    pend, s = _state(1.0, 1.0, 20.0, 0.12, 0.55)
+    _, final, stats, drift = fast.integrate_ld_fast(pend, s, 700.0, 0.5, 1e-12)
+    assert stats[0, 0] == L.integrate.SUCCESS and stats[0, 1] > 1000
+    assert abs(drift[0]) < 1e-8 * 20.0
+    assert abs(pend.energy(final[0]) - 20.0) < 1e-8 * 20.0
+
+
+def test_failures_are_flagged():
+    pend, s = _state(1.0, 1.0, 20.0, 0.12, 0.55)
+    with pytest.raises(L.IntegrationError, match="maximum number of steps"):
+        L.lagrangian_descriptor(pend, s, mode="fast", max_steps=50)
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        ld = L.lagrangian_descriptor(pend, s, mode="fast", max_steps=50, on_failure="nan")
+    assert np.isnan(ld[0])
+
+
+def test_short_tau_and_tiny_ensembles():
+    pend, s = _state(1.0, 8.0, -9.0, 0.2, 0.5)
+    # tau shorter than the pilot; compare with the paper's mode at a tight tolerance
+    a = L.lagrangian_descriptor(pend, s, tau=3.0, mode="fast", rtol=1e-12, atol=1e-12)[0]
+    b = L.lagrangian_descriptor(pend, s, tau=3.0, mode="paper", rtol=1e-12, atol=1e-12)[0]
+    assert a == pytest.approx(b, rel=1e-9)
