@@ -31,7 +31,7 @@ import numpy as np
 #: Width (in panel coordinates, the panel being [-1, 1]) of the margins searched for zeros
 #: outside the panel, and the number of pieces each margin is scanned in.
 ETA = 0.75
-N_MARGIN = 3
+N_MARGIN = 2
 
 
 def rules(n_nodes: int, n_jacobi: int, p: float):
@@ -108,8 +108,11 @@ def _root(c, deriv, a, b, fa, fb):
             for k in range(c.size - 1, 1, -1):
                 dx = dx * x + k * (k - 1) * c[k]
         else:
-            fx = horner(c, x)
-            dx = horner_d(c, x)
+            fx = c[c.size - 1]
+            dx = 0.0
+            for k in range(c.size - 2, -1, -1):
+                dx = dx * x + fx
+                fx = fx * x + c[k]
         if fx == 0.0:
             return x
         if (fx > 0.0) == (fa > 0.0):
@@ -200,10 +203,9 @@ def _scan_point(xn, q):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _dip(coef, xa, xb, roots, nr):
-    """If |P| has a minimum in (xa, xb) where P changes sign, add its two zeros to ``roots``."""
-    fa = horner(coef, xa)
-    fb = horner(coef, xb)
+def _dip(coef, xa, xb, fa, fb, roots, nr):
+    """If |P| has a minimum in (xa, xb) where P changes sign, add its two zeros to ``roots``
+    (``fa``, ``fb``: P at xa, xb)."""
     if fa == 0.0 or fb == 0.0 or (fa > 0.0) != (fb > 0.0):
         return nr
     da = horner_d(coef, xa)
@@ -264,7 +266,7 @@ def careful(minv_t, data, xn, tx, tw, p, coef, roots, work):
         elif q <= N_MARGIN or q > N_MARGIN + n + 1:
             # Two close zeros between two margin points leave no sign change: look for a minimum
             # of |P| there that crosses zero.
-            nr = _dip(coef, xa, xb, roots, nr)
+            nr = _dip(coef, xa, xb, fa, fb, roots, nr)
         xa = xb
         fa = fb
     if fa == 0.0:
@@ -275,8 +277,12 @@ def careful(minv_t, data, xn, tx, tw, p, coef, roots, work):
         for m in range(1, n):
             if abs(data[m]) < abs(data[m0]):
                 m0 = m
-        nr = _dip(coef, -1.0 if m0 == 0 else xn[m0 - 1], xn[m0], roots, nr)
-        nr = _dip(coef, xn[m0], 1.0 if m0 == n - 1 else xn[m0 + 1], roots, nr)
+        xl = -1.0 if m0 == 0 else xn[m0 - 1]
+        xr = 1.0 if m0 == n - 1 else xn[m0 + 1]
+        fl = horner(coef, xl) if m0 == 0 else data[m0 - 1]
+        fr = horner(coef, xr) if m0 == n - 1 else data[m0 + 1]
+        nr = _dip(coef, xl, xn[m0], fl, data[m0], roots, nr)
+        nr = _dip(coef, xn[m0], xr, data[m0], fr, roots, nr)
     # Breakpoints: -1, the zeros inside, 1.
     total = 0.0
     a = -1.0
