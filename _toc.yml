@@ -8,6 +8,7 @@ chapters:
   - file: book/thresholds
   - file: book/results
   - file: book/fits
+  - file: book/validation
   - file: book/errata
   - file: book/reproducibility
   - file: book/references

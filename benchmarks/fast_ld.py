@@ -20,7 +20,7 @@ cost
 classification
     Ensembles of ``--n-class`` points at (alpha, sigma, H0) = (1, 1, 20) and (1, 8, 0): how often
     the fast and the paper's modes agree per indicator (each with its own histogram threshold),
-    and a figure of where they disagree on the section.
+    and a figure of where they disagree on the section; SALI (t_final = 2000) says which is right.
 
 Usage:  python benchmarks/fast_ld.py [--part accuracy|cost|classification|all] [--n-class 500]
 Results: benchmarks/results/fast_ld_<part>.txt (and fast_ld_classification.png).
@@ -327,12 +327,17 @@ def part_classification(n_class):
             secs[mode] = time.perf_counter() - t0
         lines.append(f"\n## alpha = {alpha:g}, sigma = {sigma:g}, H0 = {energy:g}: {n_class} points; wall time "
                      f"({numba.get_num_threads()} threads) paper {secs['paper']:.1f} s, fast {secs['fast']:.1f} s\n")
+        classified = {m: L.classify(res[m]).table for m in res}
+        truth = L.sali(pend, energy, pts[:, 0], pts[:, 1], t_final=2000.0)["chaotic"].to_numpy(dtype=bool)
         for j, k in enumerate(INDICATORS):
-            cl = {m: L.classify(res[m][k].to_numpy()) for m in res}
+            cl = {m: classified[m][f"chaotic_{k}"].to_numpy(dtype=bool, na_value=False) for m in res}
             agree = np.mean(cl["paper"] == cl["fast"])
             frac = {m: np.mean(cl[m]) for m in cl}
+            dis = cl["paper"] != cl["fast"]
             lines.append(f"{k}: agreement {agree:.3f}; chaotic fraction paper {frac['paper']:.3f}, fast "
-                         f"{frac['fast']:.3f}; disagreements {int((cl['paper'] != cl['fast']).sum())}\n")
+                         f"{frac['fast']:.3f}; disagreements {int(dis.sum())} (SALI, t_final 2000, sides with fast "
+                         f"on {int((cl['fast'] == truth)[dis].sum())}, with paper on {int((cl['paper'] == truth)[dis].sum())}); "
+                         f"agreement with SALI: paper {np.mean(cl['paper'] == truth):.3f}, fast {np.mean(cl['fast'] == truth):.3f}\n")
             ax = axes[row, j]
             same = cl["paper"] == cl["fast"]
             ax.scatter(pts[same, 0], pts[same, 1], s=4, c=np.where(cl["fast"][same], "tab:red", "tab:blue"), alpha=0.4)

@@ -43,7 +43,7 @@ from . import _quadrature as _q
 from .integrate import MAX_STEPS, NOT_FINITE, SUCCESS
 from .model import _energy_batch
 
-__all__ = ["integrate_ld_fast", "quadrature", "BATCH", "N_NODES", "N_JACOBI", "PANEL_STEPS"]
+__all__ = ["integrate_ld_fast", "quadrature", "reference_ld", "convergence_table", "BATCH", "N_NODES", "N_JACOBI", "PANEL_STEPS"]
 
 #: Trajectories per heyoka batch integrator (SIMD lanes; 4 doubles fill an AVX2 register).
 BATCH = 4
@@ -361,3 +361,45 @@ def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=No
     final[bad] = np.nan
     drift[bad] = np.nan
     return ld, final, stats, drift
+
+
+#: The resolution of the converged reference (:func:`reference_ld`).
+REFERENCE_QUADRATURE = dict(panel_steps=1.0, n_nodes=12, n_jacobi=16)
+#: Its tolerance.
+REFERENCE_TOL = 1e-15
+
+
+def reference_ld(pend, states, tau=700.0, p=0.5):
+    """Converged LDs: the fast mode at tol 1e-15 with a fine quadrature (:data:`REFERENCE_QUADRATURE`).
+
+    How we know it converged: a second reference (tol 1e-14, panels of two steps, 8 nodes) agrees
+    with it to 3e-11 on regular orbits, and the paper's mode at rtol 1e-13 (another integrator,
+    another quadrature) to 1e-7 (``benchmarks/results/fast_ld_accuracy.txt``).  Chaotic orbits
+    have no converged LD at tau = 700 (their LD changes by ~1 % with any change of method).
+    """
+    from .descriptors import lagrangian_descriptor
+
+    with quadrature(**REFERENCE_QUADRATURE):
+        return lagrangian_descriptor(pend, states, tau=tau, p=p, mode="fast", rtol=REFERENCE_TOL, atol=REFERENCE_TOL)
+
+
+def convergence_table(pend, states, rtols=(1e-8, 1e-10, 1e-12), tau=700.0, p=0.5):
+    """LD of each state by both modes at each tolerance, and its relative error from :func:`reference_ld`.
+
+    Returns a DataFrame with columns ``state, mode, rtol, LD, rel_error``.
+    """
+    import pandas as pd
+
+    from .descriptors import lagrangian_descriptor
+
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    ref = reference_ld(pend, states, tau=tau, p=p)
+    rows = []
+    for mode in ("paper", "fast"):
+        for rtol in rtols:
+            ld = lagrangian_descriptor(pend, states, tau=tau, p=p, mode=mode, rtol=rtol, atol=rtol)
+            for i in range(states.shape[0]):
+                rows.append({"state": i, "mode": mode, "rtol": rtol, "LD": ld[i], "rel_error": abs(ld[i] / ref[i] - 1)})
+    for i in range(states.shape[0]):
+        rows.append({"state": i, "mode": "reference", "rtol": REFERENCE_TOL, "LD": ref[i], "rel_error": 0.0})
+    return pd.DataFrame(rows)

@@ -19,7 +19,8 @@ from .model import DoublePendulum
 from .section import poincare_section, sample_section, section_p1_max, section_state, section_theta1_max
 
 __all__ = ["CHAOTIC", "REGULAR", "fig1_diagram", "fig2_potential", "section_orbits", "fig3_section_indicators",
-           "fig4_classification", "ld_map", "plot_ld_map", "plot_section", "fig6_fraction_vs_energy", "fig7_fits"]
+           "fig4_classification", "ld_map", "plot_ld_map", "plot_section", "fig6_fraction_vs_energy", "fig7_fits",
+           "validation_map"]
 
 CHAOTIC = "tab:orange"
 REGULAR = "tab:blue"
@@ -290,3 +291,44 @@ def fig7_fits(levels, pend, indicator="S"):
         ax.legend(fontsize=8)
     fig.tight_layout()
     return fig, pd.DataFrame(rows)
+
+
+def validation_map(pend, energy, classified, sali_table, indicators=("D", "S"), crossings=None):
+    """Where each LD mode's indicators disagree with SALI over the section (Validation chapter).
+
+    One panel per (mode, indicator): the points coloured by SALI (orange chaotic, blue regular),
+    circled in red where the indicator says chaotic and SALI regular, in black where the indicator
+    says regular and SALI chaotic.  ``classified``: mode -> :func:`ldpend.classify` result, as
+    returned by :func:`ldpend.validation.compare_with_sali`.
+    """
+    plt = _plt()
+    modes = list(classified)
+    fig, axes = plt.subplots(len(modes), len(indicators), figsize=(5.2 * len(indicators), 4.2 * len(modes)),
+                             squeeze=False)
+    truth = np.asarray(sali_table["chaotic"], dtype=bool)
+    th = np.asarray(sali_table["theta1"])
+    p1 = np.asarray(sali_table["p1"])
+    for r, mode in enumerate(modes):
+        tab = classified[mode].table
+        for c, name in enumerate(indicators):
+            ax = axes[r, c]
+            if crossings is not None:
+                plot_section(ax, crossings)
+            ax.scatter(th[~truth], p1[~truth], s=6, color=REGULAR, linewidths=0, label="regular by SALI")
+            ax.scatter(th[truth], p1[truth], s=6, color=CHAOTIC, linewidths=0, label="chaotic by SALI")
+            flags = tab[f"chaotic_{name}"].to_numpy(dtype=object)
+            cha = np.array([f is True for f in flags])
+            reg = np.array([f is False for f in flags])
+            fc = cha & ~truth
+            fr = reg & truth
+            ax.scatter(th[fc], p1[fc], s=30, facecolor="none", edgecolor="red", lw=1.2,
+                       label=f"{name} chaotic, SALI regular ({int(fc.sum())})")
+            ax.scatter(th[fr], p1[fr], s=30, facecolor="none", edgecolor="black", lw=1.2,
+                       label=f"{name} regular, SALI chaotic ({int(fr.sum())})")
+            _boundary(ax, pend, energy)
+            ax.set_title(f"{name}, {mode} mode: agreement {np.mean((cha & truth) | (reg & ~truth)):.3f}")
+            ax.set_xlabel(r"$\theta_1$")
+            ax.set_ylabel(r"$p_1$")
+            ax.legend(loc="upper right", fontsize=7, markerscale=2)
+    fig.tight_layout()
+    return fig

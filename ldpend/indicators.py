@@ -102,8 +102,9 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
         DOP853 tolerances (paper: 1e-8).
     p : float
         LD exponent (paper: 1/2).
-    mode : {"paper"}
-        LD computation mode (:func:`ldpend.lagrangian_descriptor`).
+    mode : {"paper", "fast"}
+        LD computation mode (:func:`ldpend.lagrangian_descriptor`).  With ``"fast"`` the column
+        ``nfev`` counts Taylor steps instead of right-hand-side evaluations.
     angles : {"wrapped", "raw"}
         Error scale of the angles (:mod:`ldpend.descriptors`).
     progress : bool

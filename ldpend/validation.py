@@ -12,7 +12,7 @@ import pandas as pd
 
 from .indicators import INDICATORS
 
-__all__ = ["confusion", "agreement_table"]
+__all__ = ["confusion", "agreement_table", "compare_with_sali", "sensitivity"]
 
 
 def _flags(values, name):
@@ -59,3 +59,91 @@ def agreement_table(classified: pd.DataFrame, reference, indicators=INDICATORS) 
                      "both_chaotic": int(m.loc["chaotic", "chaotic"]), "false_chaotic": int(m.loc["regular", "chaotic"]),
                      "false_regular": int(m.loc["chaotic", "regular"]), "both_regular": int(m.loc["regular", "regular"])})
     return pd.DataFrame(rows).set_index("indicator")
+
+
+def compare_with_sali(pend, energy, theta1, p1, *, modes=("paper", "fast"), t_final=2000.0, sali_table=None,
+                      progress=False, **indicator_kw):
+    """Indicators by each LD mode against SALI for the same points of Σ(H0).
+
+    Parameters
+    ----------
+    pend, energy, theta1, p1
+        The points (as :func:`ldpend.chaos_indicators`).
+    modes : sequence of str
+        LD modes to compare (:data:`ldpend.descriptors.LD_MODES`).
+    t_final : float
+        SALI horizon (:func:`ldpend.sali`: chaotic if SALI < 1e-8 before ``t_final``).
+    sali_table : DataFrame, optional
+        A SALI table of these points already computed (skips that computation).
+    **indicator_kw
+        Passed to :func:`ldpend.chaos_indicators` (``tau``, ``spacing``, ``rtol``, ...).
+
+    Returns
+    -------
+    agreement : DataFrame
+        :func:`agreement_table` rows indexed by (mode, indicator).
+    classified : dict
+        mode -> the :func:`ldpend.classify` table of that mode (with the indicator values).
+    sali_table : DataFrame
+        The SALI table (columns ``SALI, t_cross, chaotic, mlce, ...``).
+    """
+    from .indicators import chaos_indicators
+    from .sali import sali
+    from .threshold import classify
+
+    if sali_table is None:
+        sali_table = sali(pend, energy, theta1, p1, t_final=t_final, progress=progress)
+    tables = []
+    classified = {}
+    for mode in modes:
+        ind = chaos_indicators(pend, energy, theta1, p1, mode=mode, progress=progress, **indicator_kw)
+        cl = classify(ind)
+        classified[mode] = cl
+        t = agreement_table(cl.table, sali_table["chaotic"])
+        t.insert(0, "mode", mode)
+        tables.append(t.reset_index())
+    return pd.concat(tables, ignore_index=True).set_index(["mode", "indicator"]), classified, sali_table
+
+
+def sensitivity(pend, energy, theta1, p1, reference, variants, progress=False):
+    """Chaotic fraction and agreement with ``reference`` of each indicator under setting variants.
+
+    Parameters
+    ----------
+    reference : array_like of bool
+        The reference classification of the points (e.g. SALI's ``chaotic`` column).
+    variants : sequence of (label, indicator_kw, classify_kw)
+        ``indicator_kw`` go to :func:`ldpend.chaos_indicators` (``tau``, ``spacing``, ``rtol``,
+        ``atol``, ``mode``, ...), ``classify_kw`` to :func:`ldpend.classify` (``bins``,
+        ``min_prominence``, ``delta``).  Variants with the same ``indicator_kw`` share one
+        computation of the indicators.
+
+    Returns
+    -------
+    DataFrame
+        One row per variant: ``setting``, ``seconds`` (wall time of the indicators), and per
+        indicator X ``fraction_X``, ``agreement_X``, ``modality_X``.
+    """
+    import time
+
+    from .indicators import chaos_indicators
+    from .threshold import classify
+
+    cache = {}
+    rows = []
+    for label, ind_kw, cl_kw in variants:
+        key = tuple(sorted(ind_kw.items()))
+        if key not in cache:
+            t0 = time.perf_counter()
+            table = chaos_indicators(pend, energy, theta1, p1, progress=progress, **ind_kw)
+            cache[key] = (table, time.perf_counter() - t0)
+        table, seconds = cache[key]
+        cl = classify(table, **cl_kw)
+        agree = agreement_table(cl.table, reference)
+        row = {"setting": label, "seconds": seconds}
+        for name in INDICATORS:
+            row[f"fraction_{name}"] = cl.fractions[name]
+            row[f"agreement_{name}"] = agree.loc[name, "agreement"]
+            row[f"modality_{name}"] = cl.thresholds[name].modality
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("setting")
