@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -137,3 +138,14 @@ def test_sali_command_and_resume(tmp_path):
     out.unlink()
     assert main(args) == 0
     pd.testing.assert_frame_equal(pd.read_csv(out), table)
+
+
+def test_indicators_fast_mode(tmp_path):
+    fast_out, paper_out = tmp_path / "fast.csv", tmp_path / "paper.csv"
+    assert main(_run_args(fast_out, ["--mode", "fast"])) == 0
+    assert main(_run_args(paper_out)) == 0
+    f, p = pd.read_csv(fast_out), pd.read_csv(paper_out)
+    assert (f["status"] == 0).all() and len(f) == len(p) == 12
+    rel = np.abs(f["LD"] / p["LD"] - 1)
+    assert np.median(rel) < 1e-3 and rel.max() < 0.05  # same orbits; chaotic ones drift apart by ~1 %
+    assert not np.array_equal(f["LD"], p["LD"])  # but computed another way

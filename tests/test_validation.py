@@ -31,3 +31,31 @@ def test_agreement_table():
     assert out.loc["D", "reference_fraction"] == pytest.approx(ref.mean())
     with pytest.raises(ValueError, match="chaotic_X"):
         agreement_table(table, ref, indicators=("X",))
+
+
+def test_compare_with_sali_and_sensitivity():
+    import ldpend as L
+    from ldpend.validation import compare_with_sali, sensitivity
+
+    pend = L.DoublePendulum(1.0, 8.0)
+    pts = L.sample_section(pend, -9.0, 8, seed=2)  # H0 = -9 at sigma = 8: regular orbits
+    agree, classified, sali_table = compare_with_sali(pend, -9.0, pts[:, 0], pts[:, 1], t_final=300.0, tau=100.0)
+    assert list(agree.index.get_level_values(0).unique()) == ["paper", "fast"]
+    assert set(classified) == {"paper", "fast"}
+    assert (agree["n"] == 8).all()
+    assert not sali_table["chaotic"].any()  # SALI: all regular here
+    # the counts add up and agree with the agreement column
+    counts = agree[["both_chaotic", "false_chaotic", "false_regular", "both_regular"]].sum(axis=1)
+    assert (counts == agree["n"]).all()
+    np.testing.assert_allclose(agree["agreement"], (agree["both_chaotic"] + agree["both_regular"]) / agree["n"])
+
+    ref = sali_table["chaotic"]
+    out = sensitivity(pend, -9.0, pts[:, 0], pts[:, 1], ref,
+                      [("base", {"tau": 100.0}, {}), ("coarse bins", {"tau": 100.0}, {"bins": 3}),
+                       ("fast", {"tau": 100.0, "mode": "fast"}, {})])
+    assert list(out.index) == ["base", "coarse bins", "fast"]
+    assert out.loc["base", "seconds"] == out.loc["coarse bins", "seconds"]  # one computation shared
+    base = agree.loc["paper"]
+    for k in "DRCS":
+        assert out.loc["base", f"agreement_{k}"] == base.loc[k, "agreement"]  # same points, same settings
+        assert 0.0 <= out.loc["fast", f"fraction_{k}"] <= 1.0
