@@ -20,7 +20,7 @@ from .section import poincare_section, sample_section, section_p1_max, section_s
 
 __all__ = ["CHAOTIC", "REGULAR", "fig1_diagram", "fig2_potential", "section_orbits", "fig3_section_indicators",
            "fig4_classification", "ld_map", "plot_ld_map", "plot_section", "fig6_fraction_vs_energy", "fig7_fits",
-           "validation_map"]
+           "validation_map", "compare_fraction_curves"]
 
 CHAOTIC = "tab:orange"
 REGULAR = "tab:blue"
@@ -332,3 +332,32 @@ def validation_map(pend, energy, classified, sali_table, indicators=("D", "S"), 
             ax.legend(loc="upper right", fontsize=7, markerscale=2)
     fig.tight_layout()
     return fig
+
+
+def compare_fraction_curves(curves, pend, indicator="S", x="energy"):
+    """Chaotic fraction against energy of one (alpha, sigma) from several stored sweeps.
+
+    ``curves``: label -> levels table (:func:`ldpend.sweep.read_levels`).  Each curve is drawn
+    with a band of two binomial standard errors, sqrt(f (1 - f) / n).  Returns the figure and a
+    table of the levels common to all curves with each fraction and its standard error.
+    """
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(11, 4.2))
+    col = f"fraction_{indicator}"
+    merged = None
+    for k, (label, levels) in enumerate(curves.items()):
+        lv = levels[(levels["alpha"] == pend.alpha) & (levels["sigma"] == pend.sigma)].sort_values(x)
+        f = lv[col].to_numpy()
+        se = np.sqrt(f * (1 - f) / lv["n_points"].to_numpy())
+        color = f"C{k}"
+        ax.fill_between(lv[x], f - 2 * se, f + 2 * se, color=color, alpha=0.2, lw=0)
+        ax.plot(lv[x], f, "-", color=color, lw=1.2, label=label)
+        part = pd.DataFrame({x: lv[x].round(6).to_numpy(), f"{label}": f, f"se {label}": se})
+        merged = part if merged is None else merged.merge(part, on=x)
+    _critical_lines(ax, pend)
+    ax.set_xlabel(r"$\mathcal{H}_0$")
+    ax.set_ylabel(rf"chaotic fraction by ${indicator}^n_L$")
+    ax.set_ylim(0, 1.02)
+    ax.legend(loc="upper right", fontsize=9)
+    fig.tight_layout()
+    return fig, merged.set_index(x)

@@ -218,3 +218,15 @@ def test_short_tau_and_tiny_ensembles():
     a = L.lagrangian_descriptor(pend, s, tau=3.0, mode="fast", rtol=1e-12, atol=1e-12)[0]
     b = L.lagrangian_descriptor(pend, s, tau=3.0, mode="paper", rtol=1e-12, atol=1e-12)[0]
     assert a == pytest.approx(b, rel=1e-9)
+
+
+@pytest.mark.parametrize("alpha,sigma,energy", [(1.0, 1.0, 5.0), (1.0, 1.0, 20.0), (1.0, 8.0, 100.0), (2.0, 0.5, 3.0)])
+def test_energy_six_digits_at_the_papers_tolerance(alpha, sigma, energy):
+    """Issue 2's target: energy kept to 6 significant digits over tau = 700 at 1e-8 (the paper
+    claims 4).  Measured over benchmarks/fast_ld.py's 28 points: worst 6.5 digits (median 7.4)."""
+    pend = L.DoublePendulum(alpha, sigma)
+    pts = L.sample_section(pend, energy, 6, seed=9)
+    states = L.section_state(pend, energy, pts[:, 0], pts[:, 1])
+    _, _, stats, drift = fast.integrate_ld_fast(pend, states, 700.0, 0.5, 1e-8)
+    assert (stats[:, 0] == 0).all()
+    assert np.all(np.abs(drift) < 1e-6 * max(abs(energy), 1.0))
