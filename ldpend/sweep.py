@@ -18,7 +18,8 @@ Workers only compute; the driver writes every result, so workers need no shared 
     manifest.json                               settings, provenance, the grids requested
     points/alpha_1.0/sigma_8.0/energy_16.025/chunk_00000.parquet   one file per finished task ...
     points/alpha_1.0/sigma_8.0/energy_16.025.parquet               ... merged into one per finished level
-    levels/alpha_1.0/sigma_8.0/energy_16.025.parquet               one row per finished level
+    levels/alpha_1.0/sigma_8.0/energy_16.025.parquet               one row per finished level,
+    levels/alpha_1.0/sigma_8.0.parquet                             merged per (α, σ) at the end of a run
 
 Every file is written to a temporary name and renamed, so it is whole or absent.  A chunk file
 that cannot be read, has the wrong number of rows, or carries another task's or another
@@ -305,6 +306,55 @@ class Store:
     def level_path(self, level: Level) -> Path:
         return self.path / "levels" / f"{level.name}.parquet"
 
+    def pair_path(self, level: Level) -> Path:
+        """The summaries of all finished levels of the level's (alpha, sigma) in one file
+        (written by :meth:`compact_summaries`)."""
+        return self.path / "levels" / f"{Path(level.name).parent}.parquet"
+
+    def _pair_stamp(self, level: Level) -> bytes:
+        return json.dumps({"alpha": level.alpha, "sigma": level.sigma, "summaries": True,
+                           "digest": self.settings.digest}, sort_keys=True).encode()
+
+    def read_pair(self, level: Level) -> pd.DataFrame | None:
+        """The merged summaries of the level's (alpha, sigma), or None if absent or invalid."""
+        path = self.pair_path(level)
+        key = (path, path.stat().st_mtime_ns if path.exists() else None)
+        cache = self.__dict__.setdefault("_pair_cache", {})
+        if key not in cache:
+            cache.clear()
+            cache[key] = self._read_valid(path, self._pair_stamp(level), None)
+        return cache[key]
+
+    def compact_summaries(self, level: Level):
+        """Merge the one-row summary files of the level's (alpha, sigma) into one file.
+
+        The merged file (old merged rows plus every valid single-level file) is written
+        atomically before any single-level file is removed; readers drop duplicate rows, so a
+        crash in between loses nothing and counts nothing twice.  Invalid single-level files
+        (torn, foreign) are removed with the others.
+        """
+        folder = self.path / "levels" / Path(level.name).parent
+        merged = self.read_pair(level)
+        parts = [] if merged is None else [merged]
+        files = []
+        for f in sorted(folder.glob("energy_*.parquet")) if folder.exists() else []:
+            lv = Level(level.alpha, level.sigma, float(f.stem[len("energy_"):]))
+            df = self._read_valid(f, self._stamp(lv, None), 1)
+            if df is not None:
+                parts.append(df)
+            files.append(f)  # an invalid one is garbage: its level is in the merged file or recomputed
+        if not files:
+            return
+        table = pd.concat(parts, ignore_index=True).drop_duplicates(["alpha", "sigma", "energy"])
+        table = table.sort_values("energy", kind="stable").reset_index(drop=True)
+        self._write(table, self.pair_path(level), self._pair_stamp(level))
+        for f in files:
+            f.unlink()
+        try:
+            folder.rmdir()
+        except OSError:
+            pass
+
     def compact_path(self, level: Level) -> Path:
         """All points of a finished level in one file (written by :meth:`compact_level`)."""
         return self.path / "points" / f"{level.name}.parquet"
@@ -389,7 +439,10 @@ class Store:
                     {"ldpend_provenance": _provenance(), "ldpend_seconds": seconds})
 
     def level_done(self, level: Level) -> bool:
-        return self._read_valid(self.level_path(level), self._stamp(level, None), 1) is not None
+        if self._read_valid(self.level_path(level), self._stamp(level, None), 1) is not None:
+            return True
+        pair = self.read_pair(level)
+        return pair is not None and bool(np.any(pair["energy"].to_numpy() == level.energy))
 
     def summarize_level(self, level: Level, seconds: float = math.nan) -> pd.DataFrame:
         """Classify a finished level with each indicator's own threshold and write its summary row."""
@@ -527,6 +580,8 @@ def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", schedul
     for lv in levels:  # levels finished in an earlier run whose summary was not written
         if remaining[lv] == 0:
             finish_level(lv)
+    for first in {(lv.alpha, lv.sigma): lv for lv in levels}.values():  # one file of summaries per pair
+        store.compact_summaries(first)
     return read_levels(store.path)
 
 
@@ -546,8 +601,13 @@ def read_points(path) -> pd.DataFrame:
 
 
 def read_levels(path) -> pd.DataFrame:
-    """The per-level summaries of a store: thresholds, modality and chaotic fraction per indicator."""
-    return _read_dir(Path(path) / "levels", None, ["alpha", "sigma", "energy"])
+    """The per-level summaries of a store: thresholds, modality and chaotic fraction per indicator.
+
+    Reads the merged file of each (alpha, sigma) and any single-level files beside it (levels
+    finished after the merge, or a crash during it); a level is never counted twice.
+    """
+    df = _read_dir(Path(path) / "levels", None, ["alpha", "sigma", "energy"])
+    return df.drop_duplicates(["alpha", "sigma", "energy"]).reset_index(drop=True)
 
 
 def _read_dir(folder: Path, columns, order) -> pd.DataFrame:

@@ -141,7 +141,7 @@ def test_rerun_computes_only_what_is_missing_and_repairs_corrupt_files(reference
     merged = store.compact_path(LEVELS[1])
     data = merged.read_bytes()
     merged.write_bytes(data[: len(data) // 2])  # a torn file: the whole level is recomputed
-    store.level_path(LEVELS[1]).write_bytes(b"not parquet")
+    store.pair_path(LEVELS[1]).write_bytes(b"not parquet")  # its summaries too: rebuilt
     messages = []
     S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
     assert "12 to compute in 6 tasks" in messages[0]
@@ -208,3 +208,30 @@ def test_cli_status_and_errors(reference, capsys):
     assert "--sigma" in capsys.readouterr().err
     assert main(["sweep", "--store", str(reference) + "-none", "--status"]) == 2
     assert "no sweep store" in capsys.readouterr().err
+
+
+def test_level_summaries_are_merged_per_pair(tmp_path):
+    """A finished run leaves one summary file per (alpha, sigma); resuming and extending keep it right."""
+    path = tmp_path / "store"
+    first = S.make_grid([1.0], [8.0], energies=[-9.0, 20.0])
+    levels = S.run_sweep(path, first, SETTINGS, executor="serial", progress=False, log=lambda m: None)
+    pair = path / "levels" / "alpha_1.0" / "sigma_8.0.parquet"
+    assert pair.exists() and not (path / "levels" / "alpha_1.0" / "sigma_8.0").exists()
+    store = S.Store.open(path, SETTINGS)
+    assert all(store.level_done(lv) for lv in first)
+    calls = []
+    again = S.run_sweep(path, first, SETTINGS, executor="serial", progress=False, log=calls.append)
+    assert "0 to compute" in calls[0]
+    pd.testing.assert_frame_equal(again, levels)
+    # a new energy for the same pair is computed alone and merged in
+    more = S.make_grid([1.0], [8.0], energies=[-9.0, 20.0, 50.0])
+    out = S.run_sweep(path, more, SETTINGS, executor="serial", progress=False, log=lambda m: None)
+    assert list(out["energy"]) == [-9.0, 20.0, 50.0]
+    pd.testing.assert_frame_equal(out[out.energy != 50.0].reset_index(drop=True), levels)
+    assert sorted(p.name for p in (path / "levels" / "alpha_1.0").iterdir()) == ["sigma_8.0.parquet"]
+    # a corrupt merged file: the summaries are rebuilt from the stored points, nothing recomputed
+    pair.write_bytes(b"broken")
+    calls = []
+    rebuilt = S.run_sweep(path, more, SETTINGS, executor="serial", progress=False, log=calls.append)
+    assert "0 to compute" in calls[0]
+    pd.testing.assert_frame_equal(rebuilt.drop(columns="seconds"), out.drop(columns="seconds"))
