@@ -81,7 +81,8 @@ def compare_with_sali(pend, energy, theta1, p1, *, modes=("paper", "fast"), t_fi
     Returns
     -------
     agreement : DataFrame
-        :func:`agreement_table` rows indexed by (mode, indicator).
+        :func:`agreement_table` rows indexed by (mode, indicator), with the histogram's
+        ``modality`` and, for one peak, the ``single_peak`` decision ("chaotic"/"regular").
     classified : dict
         mode -> the :func:`ldpend.classify` table of that mode (with the indicator values).
     sali_table : DataFrame
@@ -100,6 +101,8 @@ def compare_with_sali(pend, energy, theta1, p1, *, modes=("paper", "fast"), t_fi
         cl = classify(ind)
         classified[mode] = cl
         t = agreement_table(cl.table, sali_table["chaotic"])
+        t["modality"] = [cl.thresholds[k].modality for k in t.index]
+        t["single_peak"] = [cl.thresholds[k].single_peak for k in t.index]
         t.insert(0, "mode", mode)
         tables.append(t.reset_index())
     return pd.concat(tables, ignore_index=True).set_index(["mode", "indicator"]), classified, sali_table
