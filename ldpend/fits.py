@@ -18,12 +18,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 from scipy.optimize import curve_fit
 
 from . import _validate
 from .model import DoublePendulum
 
-__all__ = ["Fit", "r_squared", "fit_exponential", "fit_linear", "growth_window", "decay_window"]
+__all__ = ["Fit", "r_squared", "fit_exponential", "fit_linear", "growth_window", "decay_window", "fit_table"]
 
 
 @dataclass(frozen=True)
@@ -125,3 +126,43 @@ def growth_window(pend: DoublePendulum):
 def decay_window(pend: DoublePendulum):
     """Energies of the decay regime: above the maximum H4 (upper end open)."""
     return pend.critical_energies()[3], np.inf
+
+
+def fit_table(levels, alpha=1.0, indicator="S", regimes=("growth", "decay"), min_levels=4):
+    """The paper's tables of Figure 7: exponential and linear fits for every sigma of a sweep.
+
+    Parameters
+    ----------
+    levels : DataFrame
+        Level summaries (:func:`ldpend.sweep.read_levels`).
+    alpha : float
+        The length ratio; every sigma stored for it is fitted.
+    indicator : str
+        Whose chaotic fraction (``fraction_<indicator>``).
+    regimes : sequence of {"growth", "decay"}
+        :func:`growth_window` and :func:`decay_window`.
+    min_levels : int
+        Regimes with fewer stored levels are left out (a sweep still running).
+
+    Returns
+    -------
+    DataFrame
+        One row per (sigma, regime): ``A, B, R2_exp`` of :math:`A e^{\\pm B x}`, ``M, N, R2_lin``
+        of :math:`M x + N`, and the number of levels used.
+    """
+    rows = []
+    lv = levels[levels["alpha"] == alpha]
+    col = f"fraction_{indicator}"
+    for sigma, part in lv.groupby("sigma"):
+        pend = DoublePendulum(alpha, float(sigma))
+        for regime in regimes:
+            lo, hi = growth_window(pend) if regime == "growth" else decay_window(pend)
+            win = part[(part["energy"] > lo) & (part["energy"] < hi)].sort_values("energy")
+            if len(win) < min_levels:
+                continue
+            x, y = win["energy"].to_numpy(), win[col].to_numpy()
+            e = fit_exponential(x, y, "exp_growth" if regime == "growth" else "exp_decay")
+            lin = fit_linear(x, y)
+            rows.append({"sigma": float(sigma), "regime": regime, "levels": len(win), "A": e.A, "B": e.B,
+                         "R2_exp": e.r2, "M": lin.A, "N": lin.B, "R2_lin": lin.r2})
+    return pd.DataFrame(rows)

@@ -55,3 +55,24 @@ def test_bad_input():
         fit_linear([1, 2], [1, 2])
     with pytest.raises(ValueError, match="same length"):
         fit_linear([1, 2, 3], [1, 2])
+
+
+def test_fit_table_recovers_synthetic_decay_and_growth():
+    import pandas as pd
+
+    from ldpend.fits import fit_table
+
+    rows = []
+    for sigma in (1.0, 8.0):
+        pend = L.DoublePendulum(1.0, sigma)
+        h1, h2, h3, h4 = pend.critical_energies()
+        for e in np.linspace(h1 + 0.01, min(h2, h3) - 0.01, 8):
+            rows.append({"alpha": 1.0, "sigma": sigma, "energy": e, "fraction_S": 0.01 * np.exp(0.9 * (e - h1))})
+        for e in h4 + 0.025 + np.arange(40.0):
+            rows.append({"alpha": 1.0, "sigma": sigma, "energy": e, "fraction_S": 0.8 * np.exp(-0.03 * e)})
+    table = fit_table(pd.DataFrame(rows))
+    assert list(table["sigma"]) == [1.0, 1.0, 8.0, 8.0] and list(table["regime"]) == ["growth", "decay"] * 2
+    np.testing.assert_allclose(table["R2_exp"], 1.0, atol=1e-9)
+    np.testing.assert_allclose(table["B"], [0.9, 0.03, 0.9, 0.03], rtol=1e-6)
+    assert (table["R2_lin"] < 1.0).all()
+    assert fit_table(pd.DataFrame(rows), min_levels=100).empty
