@@ -20,7 +20,8 @@ DRIVER = shutil.which("chromedriver")
 
 # chapter page -> number of figures it must show
 PAGES = {"book/intro.html": 0, "book/formulation.html": 1, "book/equilibria.html": 1, "book/descriptors.html": 1,
-         "book/indicators.html": 1, "book/thresholds.html": 1, "book/results.html": 1, "book/fits.html": 1,
+         "book/indicators.html": 1, "book/thresholds.html": 1, "book/results.html": 2, "book/fits.html": 1,
+         "book/validation.html": 1,
          "book/errata.html": 0,
          "book/reproducibility.html": 0, "book/references.html": 0}
 
