@@ -168,21 +168,16 @@ def part_accuracy():
 
 
 def scipy_trajectory(pend, state, rtol=1e-8):
+    """One trajectory by SciPy's solve_ivp(DOP853), the NumPy right-hand side of bench_engine.py
+    with the LD as a fifth equation (checked there against DoublePendulum.vector_field)."""
+    import sys
+
     from scipy.integrate import solve_ivp
 
-    alpha, beta = pend.alpha, pend.beta
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_engine import rhs_numpy
 
-    def fun(t, y):
-        th, p = y[:2], y[2:4]
-        d = th[0] - th[1]
-        x = np.cos(d)
-        binv = np.array([[1.0, -alpha * x], [-alpha * x, beta]]) / (beta - alpha**2 * x**2)
-        w = binv @ p
-        k = alpha * np.sin(d) * w[0] * w[1]
-        pdot = np.array([-k, k]) - np.array([beta / alpha * np.sin(th[0]), np.sin(th[1])])
-        f = np.concatenate([w, pdot])
-        return np.append(f, np.sum(np.sqrt(np.abs(f))))
-
+    fun = rhs_numpy(pend.alpha, pend.beta)
     y0 = np.append(state, 0.0)
     assert np.allclose(fun(0.0, y0)[:4], pend.vector_field(state))
     t0 = time.perf_counter()

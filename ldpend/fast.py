@@ -33,7 +33,6 @@ celestial mechanics, MNRAS 504 (2021) 2614.
 from __future__ import annotations
 
 import contextlib
-import math
 import threading
 
 import numba as nb
