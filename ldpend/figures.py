@@ -20,7 +20,7 @@ from .section import poincare_section, sample_section, section_p1_max, section_s
 
 __all__ = ["CHAOTIC", "REGULAR", "fig1_diagram", "fig2_potential", "section_orbits", "fig3_section_indicators",
            "fig4_classification", "ld_map", "plot_ld_map", "plot_section", "fig6_fraction_vs_energy", "fig7_fits",
-           "validation_map", "compare_fraction_curves"]
+           "validation_map", "compare_fraction_curves", "max_chaos_map"]
 
 CHAOTIC = "tab:orange"
 REGULAR = "tab:blue"
@@ -361,3 +361,43 @@ def compare_fraction_curves(curves, pend, indicator="S", x="energy"):
     ax.legend(loc="upper right", fontsize=9)
     fig.tight_layout()
     return fig, merged.set_index(x)
+
+
+def max_chaos_map(levels, indicator="S", two_peaked_only=False):
+    """Figure 5: the maximum chaotic fraction over energy for each stored (alpha, sigma), as a map.
+
+    ``levels``: level summaries (:func:`ldpend.sweep.read_levels`) of a sweep over (alpha, sigma).
+    With ``two_peaked_only``, levels whose histogram of the indicator has a single peak (decided
+    whole by the single-peak rule) are left out of the maximum.  Returns the figure and a table
+    with one row per pair: the maximum fraction, the energy where it is attained, the levels used.
+    """
+    plt = _plt()
+    col = f"fraction_{indicator}"
+    lv = levels
+    if two_peaked_only:
+        lv = lv[lv[f"modality_{indicator}"] == 2]
+    rows = []
+    for (alpha, sigma), part in lv.groupby(["alpha", "sigma"]):
+        k = part[col].idxmax()
+        rows.append({"alpha": alpha, "sigma": sigma, "max_fraction": part.loc[k, col], "energy": part.loc[k, "energy"],
+                     "levels": len(part)})
+    table = pd.DataFrame(rows)
+    alphas = sorted(table["alpha"].unique())
+    sigmas = sorted(table["sigma"].unique())
+    grid = np.full((len(sigmas), len(alphas)), np.nan)
+    for r in table.itertuples():
+        grid[sigmas.index(r.sigma), alphas.index(r.alpha)] = r.max_fraction
+    fig, ax = plt.subplots(figsize=(1.3 * len(alphas) + 2.5, 1.0 * len(sigmas) + 1.8))
+    im = ax.imshow(grid, origin="lower", cmap="viridis", vmin=0.0, vmax=1.0, aspect="auto")
+    for i in range(len(sigmas)):
+        for j in range(len(alphas)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center",
+                        color="white" if grid[i, j] < 0.6 else "black", fontsize=9)
+    ax.set_xticks(range(len(alphas)), [f"$2^{{{int(round(np.log2(a)))}}}$" for a in alphas])
+    ax.set_yticks(range(len(sigmas)), [f"$2^{{{int(round(np.log2(s)))}}}$" for s in sigmas])
+    ax.set_xlabel(r"$\alpha = l_1 / l_2$")
+    ax.set_ylabel(r"$\sigma = m_1 / m_2$")
+    fig.colorbar(im, ax=ax, label=rf"max chaotic fraction by ${indicator}^n_L$")
+    fig.tight_layout()
+    return fig, table

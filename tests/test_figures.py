@@ -1,0 +1,51 @@
+"""Figure functions that compute something (the rest are exercised by the book's notebooks)."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from ldpend import figures  # noqa: E402
+
+
+def _levels():
+    rows = []
+    for alpha in (0.5, 1.0, 2.0):
+        for sigma in (1.0, 4.0):
+            for k, e in enumerate(np.linspace(-3.0, 10.0, 6)):
+                frac = 0.1 * k * (2.0 - abs(np.log2(alpha))) / 2.0
+                rows.append({"alpha": alpha, "sigma": sigma, "energy": e, "fraction_S": frac, "modality_S": 2,
+                             "fraction_D": frac, "n_points": 100})
+    df = pd.DataFrame(rows)
+    # one level decided whole by the single-peak rule
+    df.loc[(df.alpha == 2.0) & (df.sigma == 1.0) & (df.energy == -3.0), ["fraction_S", "modality_S"]] = [1.0, 1]
+    return df
+
+
+def test_max_chaos_map_takes_the_maximum_over_energy_per_pair():
+    fig, table = figures.max_chaos_map(_levels())
+    assert len(table) == 6
+    row = table[(table.alpha == 1.0) & (table.sigma == 4.0)].iloc[0]
+    assert row.max_fraction == 0.5 and row.energy == 10.0 and row.levels == 6
+    # the single-peaked level wins the raw maximum, and is left out on request
+    raw = table[(table.alpha == 2.0) & (table.sigma == 1.0)].iloc[0]
+    assert raw.max_fraction == 1.0 and raw.energy == -3.0
+    _, strict = figures.max_chaos_map(_levels(), two_peaked_only=True)
+    row = strict[(strict.alpha == 2.0) & (strict.sigma == 1.0)].iloc[0]
+    assert row.max_fraction == 0.25 and row.levels == 5
+    img = fig.axes[0].images[0].get_array()
+    assert img.shape == (2, 3) and np.nanmax(img) == 1.0
+
+
+def test_compare_fraction_curves_merges_common_levels():
+    lv = _levels()
+    a = lv[(lv.alpha == 1.0) & (lv.sigma == 1.0)]
+    b = a.assign(fraction_S=a.fraction_S + 0.01).iloc[1:]
+    from ldpend.model import DoublePendulum
+
+    _, merged = figures.compare_fraction_curves({"a": a, "b": b}, DoublePendulum(1.0, 1.0))
+    assert len(merged) == 5
+    np.testing.assert_allclose(merged["b"] - merged["a"], 0.01)
+    np.testing.assert_allclose(merged["se a"], np.sqrt(merged["a"] * (1 - merged["a"]) / 100))
