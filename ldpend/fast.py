@@ -83,7 +83,9 @@ def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
         yield
     finally:
         PANEL_STEPS, N_NODES, N_JACOBI = old
-_integrators: dict = {}
+
+
+_local = threading.local()  # one integrator per (thread, tolerance); freed with its thread
 
 
 def _system(hy):
@@ -100,10 +102,10 @@ def _system(hy):
 
 
 def _integrator(tol):
-    """One heyoka batch integrator per tolerance and thread (compiled once per process)."""
-    key = (tol, threading.get_ident())
+    """This thread's heyoka batch integrator for ``tol`` (heyoka caches the compiled code per process)."""
+    cache = _local.__dict__.setdefault("integrators", {})
     with _lock:
-        ta = _integrators.get(key)
+        ta = cache.get(tol)
         if ta is None:
             try:
                 import heyoka as hy
@@ -112,7 +114,7 @@ def _integrator(tol):
             init = np.zeros((6, BATCH))
             init[0] = init[2] = 1.0
             ta = hy.taylor_adaptive_batch(_system(hy), init, pars=np.ones((2, BATCH)) * [[1.0], [2.0]], tol=tol)
-            _integrators[key] = ta
+            cache[tol] = ta
     return ta
 
 
