@@ -119,15 +119,22 @@ def _integrator(tol):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _field(c1, s1, c2, s2, p1, p2, alpha, beta):
-    """The vector field (theta1', theta2', p1', p2') in the (cos, sin) variables (real or complex)."""
+def _parts(c1, s1, c2, s2, p1, p2, alpha, beta):
+    """The shared subexpressions of the vector field in the (cos, sin) variables:
+    x = cos(dth), s = sin(dth), alpha x, 1/D, u = theta1', v = theta2', K = alpha s u v."""
     x = c1 * c2 + s1 * s2
     s = s1 * c2 - c1 * s2
     ax = alpha * x
     inv = 1.0 / (beta - ax * ax)
     u = (p1 - ax * p2) * inv
     v = (beta * p2 - ax * p1) * inv
-    k = alpha * s * u * v
+    return x, s, ax, inv, u, v, alpha * s * u * v
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _field(c1, s1, c2, s2, p1, p2, alpha, beta):
+    """The vector field (theta1', theta2', p1', p2') in the (cos, sin) variables."""
+    _, _, _, _, u, v, k = _parts(c1, s1, c2, s2, p1, p2, alpha, beta)
     return u, v, -k - (beta / alpha) * s1, k - s2
 
 
@@ -151,13 +158,7 @@ def _node_derivatives(st, g0, n_nodes, j, alpha, beta, scale, dfv):
         s2 = st[g, 3, j]
         p1 = st[g, 4, j]
         p2 = st[g, 5, j]
-        x = c1 * c2 + s1 * s2
-        s = s1 * c2 - c1 * s2
-        ax = alpha * x
-        inv = 1.0 / (beta - ax * ax)
-        u = (p1 - ax * p2) * inv
-        v = (beta * p2 - ax * p1) * inv
-        k = alpha * s * u * v
+        x, s, ax, inv, u, v, k = _parts(c1, s1, c2, s2, p1, p2, alpha, beta)
         q1 = -k - ba * s1
         q2 = k - s2
         w = u - v
