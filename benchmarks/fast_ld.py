@@ -281,14 +281,17 @@ def part_cost():
     lines.append(f"targets: scipy/fast >= 400 ({'met' if tot.scipy_ms / tot.fast_ms >= 400 else 'NOT met'}), "
                  f"paper/fast >= 3 ({'met' if tot.paper_ms / tot.fast_ms >= 3 else 'NOT met'}), "
                  f"fast/floor <= 1.5 ({'met' if tot.fast_ms / tot.floor_heyoka_ms <= 1.5 else 'NOT met'})\n")
-    # Scale: the stored paper-mode sweep (data/alpha1_sigma8_n200) measured 156 ms per point over all
-    # 170 levels; the fast mode's cost there is that times fast/paper measured here.
-    paper_sweep_s = 0.156
+    # Scale: the stored paper-mode sweep's own cost per point over all 170 levels (its tasks' timings);
+    # the fast mode's cost there is that times fast/paper measured here.
+    from ldpend import sweep
+
+    stored = sweep.read_levels(Path(__file__).resolve().parent.parent / "data" / "alpha1_sigma8_n200")
+    paper_sweep_s = stored["seconds"].sum() / stored["n_points"].sum()
     ratio = tot.fast_ms / tot.paper_ms
     full = 81 * 170 * 10_000
     book = 9 * 170 * 200
-    lines.append("\n## Scale (core-hours), from the stored sweep's 156 ms/point (paper mode, alpha = 1, sigma = 8, "
-                 "all 170 levels) and the fast/paper ratio measured above\n")
+    lines.append(f"\n## Scale (core-hours), from the stored sweep's {1e3 * paper_sweep_s:.0f} ms/point (paper mode, "
+                 "alpha = 1, sigma = 8, all 170 levels) and the fast/paper ratio measured above\n")
     for name, npts in (("paper's full study (81 pairs x 170 levels x 1e4 points)", full),
                        ("book: alpha = 1, 9 sigma_j x 170 levels x 200 points", book)):
         lines.append(f"{name}: paper mode {npts * paper_sweep_s / 3600:.4g}, fast mode "

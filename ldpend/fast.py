@@ -61,9 +61,6 @@ KAPPA = 0.5
 #: Panels per call of the dense output (bounds the memory of one batch to a few MB).
 PANELS_PER_CHUNK = 2048
 
-_lock = threading.Lock()
-
-
 @contextlib.contextmanager
 def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
     """Temporarily change the quadrature's resolution (for convergence studies and references).
@@ -104,17 +101,16 @@ def _system(hy):
 def _integrator(tol):
     """This thread's heyoka batch integrator for ``tol`` (heyoka caches the compiled code per process)."""
     cache = _local.__dict__.setdefault("integrators", {})
-    with _lock:
-        ta = cache.get(tol)
-        if ta is None:
-            try:
-                import heyoka as hy
-            except ImportError as exc:  # pragma: no cover - heyoka is a dependency
-                raise ImportError("mode='fast' needs heyoka (pip install heyoka)") from exc
-            init = np.zeros((6, BATCH))
-            init[0] = init[2] = 1.0
-            ta = hy.taylor_adaptive_batch(_system(hy), init, pars=np.ones((2, BATCH)) * [[1.0], [2.0]], tol=tol)
-            cache[tol] = ta
+    ta = cache.get(tol)
+    if ta is None:
+        try:
+            import heyoka as hy
+        except ImportError as exc:  # pragma: no cover - heyoka is a dependency
+            raise ImportError("mode='fast' needs heyoka (pip install heyoka)") from exc
+        init = np.zeros((6, BATCH))
+        init[0] = init[2] = 1.0
+        ta = hy.taylor_adaptive_batch(_system(hy), init, pars=np.ones((2, BATCH)) * [[1.0], [2.0]], tol=tol)
+        cache[tol] = ta
     return ta
 
 
@@ -175,7 +171,7 @@ def _node_derivatives(st, g0, n_nodes, j, alpha, beta, scale, dfv):
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
-def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, n_careful):
+def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld):
     """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of lane ``j``.
 
     ``st`` has shape ((k1 - k0) * n_nodes, 6, B): the states at the nodes of those panels.
@@ -221,7 +217,6 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
                         data[m] = fv[i, m]
                         data[n_nodes + m] = dfv[i, m]
                     acc += half * _q.careful(hinv, data, xn, tx, tw, p, coef, roots, work)
-                    n_careful[j] += 1
                 else:
                     sacc = 0.0
                     for m in range(n_nodes):
@@ -293,7 +288,6 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
     status = np.zeros(BATCH, dtype=np.int64)
     steps = np.zeros(BATCH, dtype=np.int64)
     ld = np.zeros(BATCH)
-    n_careful = np.zeros(BATCH, dtype=np.int64)
     final = np.full((6, BATCH), np.nan)
     for k0 in range(0, n_max, PANELS_PER_CHUNK):
         k1 = min(n_max, k0 + PANELS_PER_CHUNK)
@@ -308,12 +302,11 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
         if np.all(status != SUCCESS):
             break
         out = np.ascontiguousarray(out[1:])
-        _panels(out, k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA, ld,
-                n_careful)
+        _panels(out, k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA, ld)
         for lane in range(BATCH):
             if r0 <= tau_row[lane] < r1:
                 final[:, lane] = out[tau_row[lane] - r0, :, lane]
-    return ld, final, status, steps, n_careful
+    return ld, final, status, steps
 
 
 def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=None):
