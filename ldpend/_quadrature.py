@@ -16,6 +16,11 @@ on each panel the exact values of the four components of the vector field are kn
   zero just outside the panel (at distance ``d`` from its end) is handled by a geometric mesh
   graded towards that end (pieces ``d, 2d, 4d, ...``), so every piece sees the singularity at
   least one piece width away.
+* **Near-zero minima**: where ``|P|`` dips towards zero without crossing it (a pair of complex
+  zeros ``xc +- i w`` close to the real axis), :math:`|P|^p` is analytic but varies on the
+  scale ``w``; the panel is cut at ``xc`` and the pieces are graded towards it in the same way.
+  (Without this, a dip with ``w`` ~ 0.05 costs the Gauss rule on the whole panel a relative
+  error of ~1e-3 on that panel, enough to move a regular orbit's LD by 1e-6.)
 
 Panel coordinates are ``x`` in ``[-1, 1]``; all functions return integrals over ``x`` (the
 caller multiplies by half the panel width).
@@ -32,6 +37,9 @@ import numpy as np
 #: outside the panel, and the number of pieces each margin is scanned in.
 ETA = 0.75
 N_MARGIN = 2
+#: A minimum of |P| that does not cross zero is a break point when the complex zeros of its
+#: local quadratic lie closer than this to the real axis (panel coordinates).
+W_NEAR = 2.0
 
 
 def rules(n_nodes: int, n_jacobi: int, p: float):
@@ -98,7 +106,7 @@ def _root(c, deriv, a, b, fa, fb):
     """A zero of P (or of P' if ``deriv``) in [a, b], fa and fb of opposite signs.
 
     Newton's method safeguarded by bisection (the bracket shrinks at every iteration); stops
-    when the step is below 1e-14 (panel coordinates).
+    when a Newton step inside the bracket is below 1e-14, or the bracket is (panel coordinates).
     """
     x = a - fa * (b - a) / (fb - fa)
     for _ in range(60):
@@ -120,10 +128,18 @@ def _root(c, deriv, a, b, fa, fb):
             fa = fx
         else:
             b = x
-        xn = x - fx / dx if dx != 0.0 else 0.5 * (a + b)
-        if not (a < xn < b):
-            xn = 0.5 * (a + b)
-        if abs(xn - x) < 1e-14:
+        if dx != 0.0:
+            step = fx / dx
+            xn = x - step
+            if a <= xn <= b:
+                if abs(step) < 1e-14:
+                    return xn
+                x = xn
+                continue
+        # Newton left the bracket (or P' = 0): bisect.  (The test above is not strict: once x
+        # is a bracket end, the converged Newton step may land on it.)
+        xn = 0.5 * (a + b)
+        if b - a < 1e-14:
             return xn
         x = xn
     return x
@@ -180,15 +196,27 @@ def _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _add_root(roots, nr, r):
-    if abs(r + 1.0) < 1e-12:
-        r = -1.0
-    elif abs(r - 1.0) < 1e-12:
-        r = 1.0
-    if nr == 0 or r > roots[nr - 1]:
-        roots[nr] = r
-        nr += 1
-    return nr
+def _add_event(ev, ne, x, w):
+    """Append a zero (``w = 0``) or a near-zero minimum (``w > 0``) at ``x`` to the sorted events.
+
+    ``ev[0, :]`` holds positions, ``ev[1, :]`` widths.  Zeros within 1e-12 of a panel end snap to it.
+    """
+    if w == 0.0:
+        if abs(x + 1.0) < 1e-12:
+            x = -1.0
+        elif abs(x - 1.0) < 1e-12:
+            x = 1.0
+    q = ne
+    while q > 0 and ev[0, q - 1] > x:
+        q -= 1
+    if w == 0.0 and q > 0 and ev[0, q - 1] == x and ev[1, q - 1] == 0.0:
+        return ne  # the same zero found twice (at a scan point)
+    for t in range(ne - 1, q - 1, -1):
+        ev[0, t + 1] = ev[0, t]
+        ev[1, t + 1] = ev[1, t]
+    ev[0, q] = x
+    ev[1, q] = w
+    return ne + 1
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -203,42 +231,67 @@ def _scan_point(xn, q):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _dip(coef, xa, xb, fa, fb, roots, nr):
-    """If |P| has a minimum in (xa, xb) where P changes sign, add its two zeros to ``roots``
-    (``fa``, ``fb``: P at xa, xb)."""
+def _minimum(coef, xa, xb, fa, fb, da, db, ev, ne):
+    """A minimum of |P| in (xa, xb), where P keeps its sign at both ends (``fa``, ``fb``; ``da``,
+    ``db``: P' there): if it crosses zero, add its two zeros to the events; if it does not but
+    comes close (the pair of complex zeros ``xc +- i w`` of the local quadratic has
+    ``w < W_NEAR``), add a near-zero minimum at ``xc`` of width ``w``."""
     if fa == 0.0 or fb == 0.0 or (fa > 0.0) != (fb > 0.0):
-        return nr
-    da = horner_d(coef, xa)
-    db = horner_d(coef, xb)
+        return ne
     if da == 0.0 or db == 0.0 or (da > 0.0) == (db > 0.0) or (da > 0.0) == (fa > 0.0):
-        return nr
+        return ne
     xc = _root(coef, True, xa, xb, da, db)
     fc = horner(coef, xc)
-    if fc == 0.0 or (fc > 0.0) == (fa > 0.0):
-        return nr
-    r1 = _root(coef, False, xa, xc, fa, fc)
-    r2 = _root(coef, False, xc, xb, fc, fb)
-    q = nr
-    while q > 0 and roots[q - 1] > r1:
-        q -= 1
-    for t in range(nr - 1, q - 1, -1):
-        roots[t + 2] = roots[t]
-    roots[q] = r1
-    roots[q + 1] = r2
-    return nr + 2
+    if fc == 0.0 or (fc > 0.0) != (fa > 0.0):
+        ne = _add_event(ev, ne, _root(coef, False, xa, xc, fa, fc), 0.0)
+        return _add_event(ev, ne, _root(coef, False, xc, xb, fc, fb), 0.0)
+    d2 = 0.0
+    for k in range(coef.size - 1, 1, -1):
+        d2 = d2 * xc + k * (k - 1) * coef[k]
+    if d2 == 0.0:
+        return ne
+    w = math.sqrt(abs(2.0 * fc / d2))
+    if w < W_NEAR:
+        ne = _add_event(ev, ne, xc, w)
+    return ne
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _reach(ev, ne, x, left, skip_zero_at_x):
+    """Distance from ``x`` to the nearest event on its left (``left``) or right: |x - x_e| for a
+    zero, the distance to the complex zero, hypot(x - x_e, w_e), for a near-zero minimum."""
+    d = np.inf
+    for e in range(ne):
+        xe = ev[0, e]
+        we = ev[1, e]
+        if (left and xe > x) or (not left and xe < x):
+            continue
+        if skip_zero_at_x and xe == x and we == 0.0:
+            continue
+        dx = x - xe
+        d = min(d, abs(dx) if we == 0.0 else math.sqrt(dx * dx + we * we))
+    return d
 
 
 @nb.njit(cache=True, error_model="numpy")
-def careful(minv_t, data, xn, tx, tw, p, coef, roots, work):
+def careful(minv_t, data, xn, tx, tw, p, coef, ev, work):
     """Integral over [-1, 1] of |P|^p, P the interpolant with monomial coefficients ``data @ minv_t``.
 
     ``minv_t`` is :func:`rules`' ``vinv_t`` (``data``: the values at the nodes ``xn``, P of
     degree n - 1) or ``hinv_t`` (``data``: values then derivatives d/dx at the nodes, Hermite P
-    of degree 2n - 1).  Zeros are bracketed by a sign change of P on the scan points
-    (``N_MARGIN`` pieces of each margin of width ``ETA``, and the nodes), or by a minimum of |P|
-    that crosses zero (two close zeros) in a margin piece or, when P keeps its sign on the panel,
-    next to the smallest node value; they are refined by safeguarded Newton.  ``coef`` (size of ``data``), ``roots`` (at
-    least ``2 * (xn.size + 2 * N_MARGIN + 2)`` floats) and ``work`` (shape (2, n_jacobi)) are work arrays.
+    of degree 2n - 1).  The scan points are ``N_MARGIN`` pieces of each margin of width
+    ``ETA``, the panel ends and the nodes.  Events on the scan range are found as follows: a
+    zero of P where P changes sign between scan points; and, between scan points where it does
+    not, a minimum of |P| (a zero of P' bracketed by a sign change), which gives either two
+    close zeros (it crosses zero) or a *near-zero minimum* at ``xc`` with width ``w``, the
+    imaginary part of the complex pair of zeros of P's local quadratic (``w < W_NEAR``): there
+    |P|^p is analytic but varies on the scale ``w``, so Gauss rules on the whole panel would
+    converge slowly.  Zeros and minima are refined by safeguarded Newton.  The panel is cut at
+    the events inside it; a piece whose end is a zero gets the Gauss--Jacobi weight there, and
+    each piece is graded (:func:`_segment`) towards the nearest event beyond each of its ends
+    (at distance ``w`` for a minimum at the end itself).  ``coef`` (size of ``data``), ``ev``
+    (shape (2, m), m at least ``2 * (xn.size + 2 * N_MARGIN + 2)``) and ``work`` (shape
+    (2, n_jacobi)) are work arrays.
     """
     nd = data.size
     n = xn.size
@@ -248,70 +301,47 @@ def careful(minv_t, data, xn, tx, tw, p, coef, roots, work):
         dm = data[m]
         for k in range(nd):
             coef[k] += minv_t[m, k] * dm
-    # Zeros of P on [-1 - ETA, 1 + ETA], ascending; zeros within 1e-12 of a panel end snap to it.
-    nr = 0
-    n_inside = 0
+    ne = 0
     n_pts = n + 2 + 2 * N_MARGIN
+    hermite = nd == 2 * n
     xa = -1.0 - ETA
     fa = horner(coef, xa)
+    da = horner_d(coef, xa)
     for q in range(1, n_pts):
         xb = _scan_point(xn, q)
-        fb = data[q - N_MARGIN - 1] if N_MARGIN < q <= N_MARGIN + n else horner(coef, xb)
+        if N_MARGIN < q <= N_MARGIN + n:  # a node: P and (Hermite data) P' are given
+            fb = data[q - N_MARGIN - 1]
+            db = data[n + q - N_MARGIN - 1] if hermite else horner_d(coef, xb)
+        else:
+            fb = horner(coef, xb)
+            db = horner_d(coef, xb)
         if fa == 0.0:
-            nr = _add_root(roots, nr, xa)
+            ne = _add_event(ev, ne, xa, 0.0)
         elif fb != 0.0 and (fa > 0.0) != (fb > 0.0):
-            nr = _add_root(roots, nr, _root(coef, False, xa, xb, fa, fb))
-            if N_MARGIN < q <= N_MARGIN + n + 1:
-                n_inside += 1
-        elif q <= N_MARGIN or q > N_MARGIN + n + 1:
-            # Two close zeros between two margin points leave no sign change: look for a minimum
-            # of |P| there that crosses zero.
-            nr = _dip(coef, xa, xb, fa, fb, roots, nr)
+            ne = _add_event(ev, ne, _root(coef, False, xa, xb, fa, fb), 0.0)
+        else:
+            ne = _minimum(coef, xa, xb, fa, fb, da, db, ev, ne)
         xa = xb
         fa = fb
+        da = db
     if fa == 0.0:
-        nr = _add_root(roots, nr, xa)
-    # The same inside the panel, when P keeps its sign there: next to the smallest node value.
-    if n_inside == 0:
-        m0 = 0
-        for m in range(1, n):
-            if abs(data[m]) < abs(data[m0]):
-                m0 = m
-        xl = -1.0 if m0 == 0 else xn[m0 - 1]
-        xr = 1.0 if m0 == n - 1 else xn[m0 + 1]
-        fl = horner(coef, xl) if m0 == 0 else data[m0 - 1]
-        fr = horner(coef, xr) if m0 == n - 1 else data[m0 + 1]
-        nr = _dip(coef, xl, xn[m0], fl, data[m0], roots, nr)
-        nr = _dip(coef, xn[m0], xr, data[m0], fr, roots, nr)
-    # Breakpoints: -1, the zeros inside, 1.
+        ne = _add_event(ev, ne, xa, 0.0)
+    # Pieces between -1, the events inside the panel, and 1.
     total = 0.0
     a = -1.0
-    ra = False
-    prev = -np.inf  # the zero before a (excluding a)
     q = 0
-    while q < nr and roots[q] < -1.0:
-        prev = roots[q]
-        q += 1
-    if q < nr and roots[q] == -1.0:
-        ra = True
+    while q < ne and ev[0, q] <= -1.0:
         q += 1
     while True:
-        if q < nr and roots[q] < 1.0:
-            b = roots[q]
-            rb = True
-        else:
-            b = 1.0
-            rb = q < nr and roots[q] == 1.0
-        if rb:
-            nxt = roots[q + 1] if q + 1 < nr else np.inf
-        else:
-            nxt = roots[q] if q < nr else np.inf
+        b = ev[0, q] if q < ne and ev[0, q] < 1.0 else 1.0
         if b > a:
-            total += _segment(coef, tx, tw, a, b, ra, rb, a - prev, nxt - b, p, work)
+            ra = _reach(ev, ne, a, False, False) == 0.0
+            rb = _reach(ev, ne, b, True, False) == 0.0
+            dl = _reach(ev, ne, a, True, True)
+            dr = _reach(ev, ne, b, False, True)
+            total += _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work)
         if b == 1.0:
             break
-        prev = roots[q - 1] if q >= 1 else -np.inf  # the last zero below the new left end
         a = b
-        ra = True
         q += 1
     return total

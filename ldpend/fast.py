@@ -17,8 +17,9 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    panel; the vector field is evaluated there.
 3. **The cusps are integrated, not stepped over**: :mod:`ldpend._quadrature` uses Gauss--Legendre
    where :math:`|f_i|^p` is analytic on the panel and, on panels where :math:`f_i` vanishes or
-   nearly does, locates its zeros on the interpolating polynomial and integrates the pieces with
-   Gauss--Jacobi rules that carry the :math:`|t - t_0|^p` cusp (any :math:`0 < p \le 1`).
+   nearly does, locates its zeros (and the minima where it nearly vanishes) on the interpolating
+   polynomial and integrates the pieces with Gauss--Jacobi rules that carry the
+   :math:`|t - t_0|^p` cusp (any :math:`0 < p \le 1`).
 
 heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it);
 this mode uses ``min(rtol, atol)``.  The integration statistics report Taylor steps in place of
@@ -181,7 +182,7 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
     dfv = np.empty((4, n_nodes))
     data = np.empty(2 * n_nodes)
     coef = np.empty(2 * n_nodes)
-    roots = np.empty(2 * (n_nodes + 2 + 2 * _q.N_MARGIN))
+    events = np.empty((2, 2 * (n_nodes + 2 + 2 * _q.N_MARGIN)))
     work = np.empty((2, tx.shape[1]))
     for j in range(lanes):
         acc = 0.0
@@ -216,7 +217,7 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
                     for m in range(n_nodes):
                         data[m] = fv[i, m]
                         data[n_nodes + m] = dfv[i, m]
-                    acc += half * _q.careful(hinv, data, xn, tx, tw, p, coef, roots, work)
+                    acc += half * _q.careful(hinv, data, xn, tx, tw, p, coef, events, work)
                 else:
                     sacc = 0.0
                     for m in range(n_nodes):
@@ -368,8 +369,9 @@ def reference_ld(pend, states, tau=700.0, p=0.5):
     """Converged LDs: the fast mode at tol 1e-15 with a fine quadrature (:data:`REFERENCE_QUADRATURE`).
 
     How we know it converged: a second reference (tol 1e-14, panels of two steps, 8 nodes) agrees
-    with it to 3e-11 on regular orbits, and the paper's mode at rtol 1e-13 (another integrator,
-    another quadrature) to 1e-7 (``benchmarks/results/fast_ld_accuracy.txt``).  Chaotic orbits
+    with it to 5.4e-11 or better on the 16 regular orbits of ``benchmarks/fast_ld.py``, and the
+    paper's mode at rtol 1e-13 (another integrator, another quadrature) to 1e-7
+    (``benchmarks/results/fast_ld_accuracy.txt``).  Chaotic orbits
     have no converged LD at tau = 700 (their LD changes by ~1 % with any change of method).
     """
     from .descriptors import lagrangian_descriptor

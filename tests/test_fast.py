@@ -86,7 +86,7 @@ def _careful(f, df, p, hermite):
     n = 6 if hermite else 8
     xn, wn, vinv_t, hinv_t, tx, tw = Q.rules(n, 12, p)
     data = np.concatenate([f(xn), df(xn)]) if hermite else f(xn)
-    return Q.careful(hinv_t if hermite else vinv_t, data, xn, tx, tw, p, np.empty(data.size), np.empty(64),
+    return Q.careful(hinv_t if hermite else vinv_t, data, xn, tx, tw, p, np.empty(data.size), np.empty((2, 40)),
                      np.empty((2, 12)))
 
 
@@ -105,6 +105,22 @@ def test_careful_matches_mpmath(r1, gap, c, p, hermite):
     got = _careful(f, df, p, hermite)
     want = _reference_integral(f, [r1, r2], p)
     assert got == pytest.approx(want, rel=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(xc=st.floats(-1.5, 1.5), w=st.floats(1e-4, 1.0), c=st.floats(0.2, 5.0), p=st.sampled_from([0.3, 0.5, 1.0]))
+def test_careful_near_zero_minimum_matches_mpmath(xc, w, c, p):
+    """|f| dips close to zero without crossing it: f has the complex zeros xc +- i w, so |f|^p
+    varies on the scale w near xc (inside the panel or just outside it)."""
+
+    def f(x):
+        return c * ((x - xc) ** 2 + w * w) * (1.0 + 0.3 * x)
+
+    def df(x):
+        return c * (2.0 * (x - xc) * (1.0 + 0.3 * x) + 0.3 * ((x - xc) ** 2 + w * w))
+
+    want = _reference_integral(f, [xc], p)
+    assert _careful(f, df, p, True) == pytest.approx(want, rel=1e-9)
 
 
 @pytest.mark.parametrize("roots", [(-1.0, 0.3), (0.2, 1.0), (1.0 + 1e-9, 1.5), (-1.0 - 1e-6, -1.0 + 1e-6),
