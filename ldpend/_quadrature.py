@@ -319,7 +319,9 @@ def careful(minv_t, data, xn, tx, tw, p, coef, ev, work):
             ne = _add_event(ev, ne, xa, 0.0)
         elif fb != 0.0 and (fa > 0.0) != (fb > 0.0):
             ne = _add_event(ev, ne, _root(coef, False, xa, xb, fa, fb), 0.0)
-        else:
+        elif da != 0.0 and db != 0.0 and (da > 0.0) != (db > 0.0) and (da > 0.0) != (fa > 0.0):
+            # |P| has a minimum between the scan points (tested here, not in the call: the test
+            # fails for most pairs, and a call costs as much as the test)
             ne = _minimum(coef, xa, xb, fa, fb, da, db, ev, ne)
         xa = xb
         fa = fb
