@@ -20,7 +20,7 @@ from .section import poincare_section, sample_section, section_p1_max, section_s
 
 __all__ = ["CHAOTIC", "REGULAR", "fig1_diagram", "fig2_potential", "section_orbits", "fig3_section_indicators",
            "fig4_classification", "ld_map", "plot_ld_map", "plot_section", "fig6_fraction_vs_energy", "fig7_fits",
-           "validation_map", "compare_fraction_curves", "max_chaos_map"]
+           "validation_map", "compare_fraction_curves", "max_chaos_map", "fraction_curves_by_sigma"]
 
 CHAOTIC = "tab:orange"
 REGULAR = "tab:blue"
@@ -401,3 +401,64 @@ def max_chaos_map(levels, indicator="S", two_peaked_only=False):
     fig.colorbar(im, ax=ax, label=rf"max chaotic fraction by ${indicator}^n_L$")
     fig.tight_layout()
     return fig, table
+
+
+def fraction_curves_by_sigma(levels, alpha=1.0, indicator="S"):
+    r"""The chaotic fraction against energy for one length ratio and every stored mass ratio.
+
+    The critical energies differ from one sigma to the next, so the energy axis is split where
+    the paper's grid changes: the left panel shows the levels in [H1, H4) against the normalised
+    energy (H0 - H1) / (H4 - H1) (the paper's 40 uniform levels), the right panel those at and above
+    H4 against H0 - H4 (the paper's unit steps); crosses mark levels whose histogram has a single
+    peak (when the table has the modality column).  ``levels``: level summaries
+    (:func:`ldpend.sweep.read_levels`).  Returns the figure and a table with one row per sigma:
+    the number of levels, the maximum fraction, the energy where it is attained and its distance
+    above H4, the same maximum over the levels whose histogram has two peaks (when the table
+    has the modality column; single-peaked levels are decided whole by the single-peak rule),
+    and the fractions at the levels nearest to H4 and to H4 + 50, H4 + 100.
+    """
+    plt = _plt()
+    col = f"fraction_{indicator}"
+    lv = levels[levels["alpha"] == alpha]
+    sigmas = sorted(lv["sigma"].unique())
+    if not sigmas:
+        raise ValueError(f"no stored levels with alpha = {alpha!r}")
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True, gridspec_kw={"width_ratios": [1, 2]})
+    cmap = plt.get_cmap("viridis")
+    rows = []
+    for k, sigma in enumerate(sigmas):
+        part = lv[lv["sigma"] == sigma].sort_values("energy")
+        h1, _, _, h4 = DoublePendulum(alpha, sigma).critical_energies()
+        e = part["energy"].to_numpy()
+        f = part[col].to_numpy()
+        color = cmap(k / max(1, len(sigmas) - 1))
+        label = rf"$\sigma = 2^{{{int(round(np.log2(sigma)))}}}$"
+        below = e < h4
+        ax0.plot((e[below] - h1) / (h4 - h1), f[below], "-", color=color, lw=1.2, label=label)
+        ax1.plot(e[~below] - h4, f[~below], "-", color=color, lw=1.2, label=label)
+        if f"modality_{indicator}" in part:  # levels decided whole by the single-peak rule
+            one = part[f"modality_{indicator}"].to_numpy() == 1
+            ax0.plot((e[below & one] - h1) / (h4 - h1), f[below & one], "x", color=color, ms=5)
+            ax1.plot(e[~below & one] - h4, f[~below & one], "x", color=color, ms=5)
+        i = int(np.argmax(f))
+        row = {"sigma": sigma, "levels": len(part), "max_fraction": f[i], "energy_at_max": e[i],
+               "above_H4_at_max": e[i] - h4}
+        modality = f"modality_{indicator}"
+        if modality in part:
+            two = part[modality].to_numpy() == 2
+            j = int(np.argmax(np.where(two, f, -np.inf))) if two.any() else None
+            row["max_fraction_two_peaked"] = f[j] if j is not None else np.nan
+            row["energy_at_max_two_peaked"] = e[j] if j is not None else np.nan
+        for d in (0, 50, 100):
+            j = int(np.argmin(np.abs(e - (h4 + d))))
+            row[f"fraction_at_H4+{d}"] = f[j] if abs(e[j] - (h4 + d)) <= 1.0 else np.nan
+        rows.append(row)
+    ax0.set_xlabel(r"$(\mathcal{H}_0 - \mathcal{H}_1) / (\mathcal{H}_4 - \mathcal{H}_1)$")
+    ax1.set_xlabel(r"$\mathcal{H}_0 - \mathcal{H}_4$")
+    ax0.set_ylabel(rf"chaotic fraction by ${indicator}^n_L$")
+    ax0.set_ylim(0, 1.02)
+    ax0.set_title(r"below the maximum $\mathcal{H}_4$", fontsize=10)
+    ax1.set_title(rf"above $\mathcal{{H}}_4$ ($\alpha = {alpha:g}$)", fontsize=10)
+    ax1.legend(loc="upper right", fontsize=9, ncol=2)
+    fig.tight_layout()
+    return fig, pd.DataFrame(rows)

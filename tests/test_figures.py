@@ -49,3 +49,40 @@ def test_compare_fraction_curves_merges_common_levels():
     assert len(merged) == 5
     np.testing.assert_allclose(merged["b"] - merged["a"], 0.01)
     np.testing.assert_allclose(merged["se a"], np.sqrt(merged["a"] * (1 - merged["a"]) / 100))
+
+
+def test_fraction_curves_by_sigma_splits_at_the_maximum_of_the_potential():
+    from ldpend.model import DoublePendulum
+
+    rows = []
+    for sigma in (1.0, 4.0):
+        h1, _, _, h4 = DoublePendulum(1.0, sigma).critical_energies()
+        energies = list(np.linspace(h1, h4, 5, endpoint=False)) + [h4 + d for d in range(0, 101, 10)]
+        for e in energies:
+            frac = 0.8 * np.exp(-0.02 * (e - h4)) if e >= h4 else 0.8 * (e - h1) / (h4 - h1)
+            rows.append({"alpha": 1.0, "sigma": sigma, "energy": e, "fraction_S": frac, "modality_S": 2})
+    df = pd.DataFrame(rows)
+    # a single-peaked level called fully chaotic: the raw maximum, not the two-peaked one
+    df.loc[(df.sigma == 4.0) & (df.energy == df[df.sigma == 4.0].energy.min()), ["fraction_S", "modality_S"]] = [1.0, 1]
+    fig, table = figures.fraction_curves_by_sigma(df)
+    np.testing.assert_allclose(table.max_fraction_two_peaked, 0.8)
+    assert table.max_fraction.tolist() == [0.8, 1.0]
+    table.loc[1, "max_fraction"] = 0.8
+    table.loc[1, "above_H4_at_max"] = 0.0
+    assert list(table.sigma) == [1.0, 4.0] and (table.levels == 16).all()
+    np.testing.assert_allclose(table.max_fraction, 0.8)
+    np.testing.assert_allclose(table.above_H4_at_max, 0.0, atol=1e-12)
+    np.testing.assert_allclose(table["fraction_at_H4+50"], 0.8 * np.exp(-1.0))
+    left, right = fig.axes[0], fig.axes[1]
+    assert len(left.lines) == 4 and len(right.lines) == 4  # a curve and the single-peak crosses per sigma
+    assert len(left.lines[3].get_xdata()) == 1 and len(right.lines[3].get_xdata()) == 0
+    x = left.lines[0].get_xdata()
+    assert x.min() == 0.0 and x.max() < 1.0  # normalised energy below H4
+    assert right.lines[2].get_xdata().min() == 0.0
+
+
+def test_fraction_curves_by_sigma_refuses_a_missing_alpha():
+    import pytest
+
+    with pytest.raises(ValueError, match="alpha"):
+        figures.fraction_curves_by_sigma(_levels(), alpha=8.0)
