@@ -33,6 +33,11 @@ is judged.  The rules implemented here, all parameters of :func:`histogram_thres
   :math:`\sigma = 10^{-4}`; chaotic orbits decorrelate within :math:`\tau = 700` and give
   :math:`\delta` of order :math:`10^{-1}`.
 * **No finite value**: modality 0, threshold NaN, every point unclassified (NA).
+
+A second reading of single-peaked levels, for a sweep (:func:`pair_single_peak_rule`): judge
+the lone peak against the thresholds the rule itself found at the two-peaked levels of the same
+(alpha, sigma), instead of a fixed level.  It is not the default; the book's *Validation*
+chapter measures both readings against SALI.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from . import _validate
 from .indicators import INDICATORS
 
 __all__ = ["ThresholdResult", "histogram_threshold", "classify", "Classification", "chaotic_fraction",
-           "single_peak_levels"]
+           "single_peak_levels", "pair_single_peak_rule"]
 
 
 @dataclass
@@ -265,3 +270,64 @@ def classify(table, indicators=INDICATORS, *, spacing=None, delta=1e-2, bins=Non
         thresholds[name] = th
         fractions[name] = chaotic_fraction(flags)
     return Classification(out, thresholds, fractions)
+
+
+def pair_single_peak_rule(points, levels, indicators=INDICATORS, min_two_peaked=3):
+    r"""Re-decide the single-peaked levels of a sweep against the pair's own two-peak thresholds.
+
+    The single-peak rule of :func:`histogram_threshold` decides a level whose histogram has one
+    peak by a fixed level (:func:`single_peak_levels`, :math:`\delta = 10^{-2}`).  At low energy
+    the chaotic orbits' relative LD differences after :math:`\tau = 700` can sit near that level,
+    and whole chaotic levels are then called regular.  This reading instead compares the lone
+    peak's position, the median of :math:`\log_{10}` of the level's values, with the median
+    :math:`\log_{10}` threshold of the same (alpha, sigma)'s two-peaked levels: the scale at
+    which the adaptive rule itself separated regular from chaotic orbits where both were present.
+    A single-peaked level is then all chaotic if its peak lies above that scale, else all regular;
+    two-peaked levels keep their fraction.
+
+    Parameters
+    ----------
+    points : DataFrame
+        Per-point rows of a sweep (:func:`ldpend.sweep.read_points`): ``alpha, sigma, energy``
+        and the indicator columns.
+    levels : DataFrame
+        Its level summaries (:func:`ldpend.sweep.read_levels`): ``fraction_<X>``,
+        ``modality_<X>``, ``log10_threshold_<X>``.
+    indicators : sequence of str
+    min_two_peaked : int
+        Fewest two-peaked levels a pair needs for its reference scale (else NaN: the
+        single-peaked levels of that pair keep their fraction).
+
+    Returns
+    -------
+    DataFrame
+        ``levels`` with, per indicator, ``reference_<X>`` (the pair's median two-peak
+        log10 threshold), ``peak_<X>`` (the lone peak's median log10 value; NaN at two-peaked
+        levels) and ``pair_fraction_<X>``.
+    """
+    min_two_peaked = _validate.positive_int("min_two_peaked", min_two_peaked)
+    out = levels.copy()
+    key = ["alpha", "sigma", "energy"]
+    for name in indicators:
+        for col in (f"fraction_{name}", f"modality_{name}", f"log10_threshold_{name}"):
+            if col not in levels.columns:
+                raise ValueError(f"levels has no column {col!r} (a read_levels table is expected)")
+        if name not in points.columns:
+            raise ValueError(f"points has no column {name!r} (a read_points table is expected)")
+        two = levels[levels[f"modality_{name}"] == 2]
+        ref = two.groupby(["alpha", "sigma"])[f"log10_threshold_{name}"].agg(["median", "size"])
+        ref = ref["median"].where(ref["size"] >= min_two_peaked)
+        with np.errstate(divide="ignore"):
+            logv = np.log10(points[name].to_numpy(dtype=float))
+        peak = pd.Series(logv, index=pd.MultiIndex.from_frame(points[key].round(9))).groupby(level=[0, 1, 2]).median()
+        idx = pd.MultiIndex.from_frame(out[key].round(9))
+        pair_ref = np.array([ref.get((a, s), np.nan) for a, s in zip(out["alpha"], out["sigma"])], dtype=float)
+        single = out[f"modality_{name}"].to_numpy() == 1
+        lone = np.where(single, peak.reindex(idx).to_numpy(dtype=float), np.nan)
+        frac = out[f"fraction_{name}"].to_numpy(dtype=float).copy()
+        decide = single & np.isfinite(pair_ref) & ~np.isnan(lone)
+        frac[decide] = (lone[decide] > pair_ref[decide]).astype(float)
+        out[f"reference_{name}"] = pair_ref
+        out[f"peak_{name}"] = lone
+        out[f"pair_fraction_{name}"] = frac
+    return out

@@ -12,7 +12,7 @@ import pandas as pd
 
 from .indicators import INDICATORS
 
-__all__ = ["confusion", "agreement_table", "compare_with_sali", "sensitivity"]
+__all__ = ["confusion", "agreement_table", "compare_with_sali", "sensitivity", "single_peak_check"]
 
 
 def _flags(values, name):
@@ -150,3 +150,46 @@ def sensitivity(pend, energy, theta1, p1, reference, variants, progress=False):
             row[f"modality_{name}"] = cl.thresholds[name].modality
         rows.append(row)
     return pd.DataFrame(rows).set_index("setting")
+
+
+def single_peak_check(points, levels, energies, alpha, sigma, *, n=None, t_final=2000.0, progress=False):
+    """Both readings of a single peak (fixed level; the pair's own thresholds) against SALI.
+
+    For each energy of ``energies`` (levels of the pair (alpha, sigma) stored in a sweep whose
+    ``points`` and ``levels`` are given, as read by :func:`ldpend.sweep.read_points` and
+    ``read_levels``), SALI (:func:`ldpend.sali`, horizon ``t_final``) classifies the first ``n``
+    stored points of the level (all if None).  Returns one row per (energy, indicator): the
+    modality, the stored fraction (:func:`ldpend.threshold.histogram_threshold`'s single-peak
+    rule), the fraction of :func:`ldpend.threshold.pair_single_peak_rule`, and SALI's fraction on
+    the ``n`` points with its binomial standard error.
+    """
+    from .model import DoublePendulum
+    from .sali import sali
+    from .threshold import pair_single_peak_rule
+
+    pend = DoublePendulum(alpha, sigma)
+    pair_pts = points[(points["alpha"] == alpha) & (points["sigma"] == sigma)]
+    pair_lv = levels[(levels["alpha"] == alpha) & (levels["sigma"] == sigma)]
+    if pair_lv.empty:
+        raise ValueError(f"no stored levels for alpha = {alpha!r}, sigma = {sigma!r}")
+    judged = pair_single_peak_rule(pair_pts, pair_lv).set_index(pair_lv["energy"].round(9).to_numpy())
+    rows = []
+    for energy in energies:
+        e = round(float(energy), 9)
+        if e not in judged.index:
+            raise ValueError(f"energy {energy!r} is not a stored level of alpha = {alpha!r}, sigma = {sigma!r}")
+        lv_pts = pair_pts[pair_pts["energy"].round(9) == e].sort_values("index")
+        if n is not None:
+            lv_pts = lv_pts.iloc[:n]
+        ref = sali(pend, float(energy), lv_pts["theta1"].to_numpy(), lv_pts["p1"].to_numpy(), t_final=t_final,
+                   progress=progress)
+        f_sali = float(np.mean(ref["chaotic"].to_numpy(dtype=bool)))
+        m = len(lv_pts)
+        row = judged.loc[e]
+        for name in INDICATORS:
+            rows.append({"energy": float(energy), "indicator": name, "modality": int(row[f"modality_{name}"]),
+                         "fraction_level_rule": float(row[f"fraction_{name}"]),
+                         "fraction_pair_rule": float(row[f"pair_fraction_{name}"]),
+                         "SALI_fraction": f_sali, "SALI_points": m,
+                         "SALI_std_error": float(np.sqrt(f_sali * (1 - f_sali) / m))})
+    return pd.DataFrame(rows)

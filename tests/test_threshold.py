@@ -134,3 +134,52 @@ def test_classify_bad_input():
     df.attrs.clear()
     with pytest.raises(ValueError, match="spacing"):
         L.classify(df)
+
+
+def _pair_tables():
+    """One pair with three two-peaked levels (thresholds 10^-4.2, 10^-4, 10^-3.8) and two
+    single-peaked levels: one whose values sit at 10^-2.5 (chaotic by the pair's scale, though
+    the fixed 1 % level called it regular) and one at 10^-6 (regular)."""
+    rng = np.random.default_rng(0)
+    pts, lv = [], []
+    for k, (energy, modality, centre, th) in enumerate([(1.0, 2, None, -4.2), (2.0, 2, None, -4.0), (3.0, 2, None, -3.8),
+                                                        (4.0, 1, -2.5, np.inf), (5.0, 1, -6.0, np.inf)]):
+        logs = rng.normal(centre if centre is not None else -5.0, 0.2, 40)
+        if centre is None:
+            logs[:20] += 3.0  # a chaotic population
+        for i, x in enumerate(logs):
+            pts.append({"alpha": 1.0, "sigma": 2.0, "energy": energy, "index": i, **{n: 10.0 ** x for n in "DRCS"}})
+        frac = float(np.mean(logs > th)) if modality == 2 else 0.0
+        lv.append({"alpha": 1.0, "sigma": 2.0, "energy": energy,
+                   **{f"fraction_{n}": frac for n in "DRCS"}, **{f"modality_{n}": modality for n in "DRCS"},
+                   **{f"log10_threshold_{n}": th for n in "DRCS"}})
+    return pd.DataFrame(pts), pd.DataFrame(lv)
+
+
+def test_pair_single_peak_rule_judges_a_lone_peak_by_the_pairs_thresholds():
+    from ldpend.threshold import pair_single_peak_rule
+
+    pts, lv = _pair_tables()
+    out = pair_single_peak_rule(pts, lv)
+    assert np.allclose(out.reference_D, -4.0)
+    by_e = out.set_index("energy")
+    assert by_e.loc[4.0, "pair_fraction_S"] == 1.0 and by_e.loc[4.0, "fraction_S"] == 0.0
+    assert by_e.loc[5.0, "pair_fraction_S"] == 0.0
+    assert abs(by_e.loc[4.0, "peak_S"] + 2.5) < 0.1 and np.isnan(by_e.loc[1.0, "peak_S"])
+    # two-peaked levels keep their fraction
+    np.testing.assert_array_equal(by_e.loc[[1.0, 2.0, 3.0], "pair_fraction_D"], by_e.loc[[1.0, 2.0, 3.0], "fraction_D"])
+    # too few two-peaked levels: no reference, the stored fraction stays
+    few = pair_single_peak_rule(pts, lv, min_two_peaked=4)
+    assert few.reference_D.isna().all() and (few.pair_fraction_D == few.fraction_D).all()
+
+
+def test_pair_single_peak_rule_bad_input():
+    from ldpend.threshold import pair_single_peak_rule
+
+    pts, lv = _pair_tables()
+    with pytest.raises(ValueError, match="modality_D"):
+        pair_single_peak_rule(pts, lv.drop(columns="modality_D"))
+    with pytest.raises(ValueError, match="'S'"):
+        pair_single_peak_rule(pts.drop(columns="S"), lv)
+    with pytest.raises(ValueError, match="min_two_peaked"):
+        pair_single_peak_rule(pts, lv, min_two_peaked=0)

@@ -4,6 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import ldpend as L
+from ldpend import validation
 from ldpend.validation import agreement_table, confusion
 
 
@@ -59,3 +61,25 @@ def test_compare_with_sali_and_sensitivity():
     for k in "DRCS":
         assert out.loc["base", f"agreement_{k}"] == base.loc[k, "agreement"]  # same points, same settings
         assert 0.0 <= out.loc["fast", f"fraction_{k}"] <= 1.0
+
+
+def test_single_peak_check_against_sali():
+    """Regular orbits near the minimum of the potential: SALI finds none chaotic, and both
+    readings of the lone peak (regular) agree with it."""
+    pend = L.DoublePendulum(1.0, 1.0)
+    energy = -2.9
+    pts = L.sample_section(pend, energy, 6, seed=3)
+    rows = [{"alpha": 1.0, "sigma": 1.0, "energy": energy, "index": i, "theta1": t, "p1": p,
+             **{n: 1e-7 for n in "DRCS"}} for i, (t, p) in enumerate(pts)]
+    lv = [{"alpha": 1.0, "sigma": 1.0, "energy": e, **{f"fraction_{n}": 0.0 for n in "DRCS"},
+           **{f"modality_{n}": m for n in "DRCS"}, **{f"log10_threshold_{n}": th for n in "DRCS"}}
+          for e, m, th in [(energy, 1, np.inf), (1.0, 2, -4.0), (2.0, 2, -4.0), (3.0, 2, -4.0)]]
+    points, levels = pd.DataFrame(rows), pd.DataFrame(lv)
+    out = validation.single_peak_check(points, levels, [energy], 1.0, 1.0, n=4, t_final=300.0)
+    assert list(out.indicator) == list("DRCS") and (out.SALI_points == 4).all()
+    assert (out.SALI_fraction == 0.0).all() and (out.fraction_pair_rule == 0.0).all()
+    assert (out.modality == 1).all()
+    with pytest.raises(ValueError, match="not a stored level"):
+        validation.single_peak_check(points, levels, [5.5], 1.0, 1.0)
+    with pytest.raises(ValueError, match="no stored levels"):
+        validation.single_peak_check(points, levels, [energy], 2.0, 1.0)
