@@ -619,7 +619,13 @@ def _read_dir(folder: Path, columns, order) -> pd.DataFrame:
 
 
 def sweep_status(path) -> pd.DataFrame:
-    """What is done and what remains, per (α, σ), for the levels ever requested of a store."""
+    """What is done and what remains, per (α, σ), for the levels ever requested of a store.
+
+    Columns: ``alpha, sigma, levels, levels_done, chunks, chunks_done`` and, from the summaries
+    of the finished levels, their measured cost: ``core_hours`` (the sum of the tasks' own
+    timings, one core each), ``ms_per_point`` and ``median_level_s`` (NaN while no level of
+    the pair is finished).
+    """
     store = Store.open(path, None, create=False)
     rows = {}
     for lv in store.requested_levels():
@@ -629,5 +635,21 @@ def sweep_status(path) -> pd.DataFrame:
         r["levels_done"] += store.level_done(lv)
         r["chunks"] += store.settings.n_chunks
         r["chunks_done"] += len(store.done_chunks(lv))
-    return pd.DataFrame(list(rows.values()), columns=["alpha", "sigma", "levels", "levels_done", "chunks",
-                                                      "chunks_done"])
+    out = pd.DataFrame(list(rows.values()), columns=["alpha", "sigma", "levels", "levels_done", "chunks",
+                                                     "chunks_done"])
+    cost = {"core_hours": math.nan, "ms_per_point": math.nan, "median_level_s": math.nan}
+    for k, v in cost.items():
+        out[k] = v
+    lv = read_levels(path)
+    if not lv.empty and "seconds" in lv.columns:
+        requested = {(lv_.alpha, lv_.sigma, lv_.energy) for lv_ in store.requested_levels()}
+        lv = lv[[(a, s_, e) in requested for a, s_, e in zip(lv["alpha"], lv["sigma"], lv["energy"])]]
+        for i, r in out.iterrows():
+            part = lv[(lv["alpha"] == r["alpha"]) & (lv["sigma"] == r["sigma"])]
+            sec = part["seconds"].to_numpy(dtype=float)
+            if part.empty or not np.isfinite(sec).any():
+                continue
+            out.loc[i, "core_hours"] = np.nansum(sec) / 3600.0
+            out.loc[i, "ms_per_point"] = 1e3 * np.nansum(sec) / part["n_points"][np.isfinite(sec)].sum()
+            out.loc[i, "median_level_s"] = float(np.nanmedian(sec))
+    return out

@@ -109,6 +109,10 @@ def test_store_contents_and_readers(reference):
     assert {"ldpend", "git_commit", "numba"} <= set(manifest["provenance"])
     status = S.sweep_status(reference)
     assert status["chunks_done"].sum() == status["chunks"].sum() == 12
+    # the measured cost, from the finished levels' own timings
+    assert (status["core_hours"] > 0).all() and (status["ms_per_point"] > 0).all()
+    lv = S.read_levels(reference)
+    np.testing.assert_allclose(status["core_hours"].sum(), lv["seconds"].sum() / 3600.0)
 
 
 def test_dask_cluster_gives_the_same_store(reference, tmp_path):
