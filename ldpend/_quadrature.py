@@ -101,6 +101,15 @@ def horner_d(c, x):
     return r
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def horner_d2(c, x):
+    """The second derivative of the polynomial ``c`` at ``x``."""
+    r = 0.0
+    for k in range(c.size - 1, 1, -1):
+        r = r * x + k * (k - 1) * c[k]
+    return r
+
+
 @nb.njit(cache=True, error_model="numpy")
 def _root(c, deriv, a, b, fa, fb):
     """A zero of P (or of P' if ``deriv``) in [a, b], fa and fb of opposite signs.
@@ -112,9 +121,7 @@ def _root(c, deriv, a, b, fa, fb):
     for _ in range(60):
         if deriv:
             fx = horner_d(c, x)
-            dx = 0.0
-            for k in range(c.size - 1, 1, -1):
-                dx = dx * x + k * (k - 1) * c[k]
+            dx = horner_d2(c, x)
         else:
             fx = c[c.size - 1]
             dx = 0.0
@@ -245,9 +252,7 @@ def _minimum(coef, xa, xb, fa, fb, da, db, ev, ne):
     if fc == 0.0 or (fc > 0.0) != (fa > 0.0):
         ne = _add_event(ev, ne, _root(coef, False, xa, xc, fa, fc), 0.0)
         return _add_event(ev, ne, _root(coef, False, xc, xb, fc, fb), 0.0)
-    d2 = 0.0
-    for k in range(coef.size - 1, 1, -1):
-        d2 = d2 * xc + k * (k - 1) * coef[k]
+    d2 = horner_d2(coef, xc)
     if d2 == 0.0:
         return ne
     w = math.sqrt(abs(2.0 * fc / d2))
