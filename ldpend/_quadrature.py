@@ -242,10 +242,9 @@ def _minimum(coef, xa, xb, fa, fb, da, db, ev, ne):
     """A minimum of |P| in (xa, xb), where P keeps its sign at both ends (``fa``, ``fb``; ``da``,
     ``db``: P' there): if it crosses zero, add its two zeros to the events; if it does not but
     comes close (the pair of complex zeros ``xc +- i w`` of the local quadratic has
-    ``w < W_NEAR``), add a near-zero minimum at ``xc`` of width ``w``."""
+    ``w < W_NEAR``), add a near-zero minimum at ``xc`` of width ``w``.  The caller has checked
+    that P' changes sign on (xa, xb) with |P| decreasing at xa."""
     if fa == 0.0 or fb == 0.0 or (fa > 0.0) != (fb > 0.0):
-        return ne
-    if da == 0.0 or db == 0.0 or (da > 0.0) == (db > 0.0) or (da > 0.0) == (fa > 0.0):
         return ne
     xc = _root(coef, True, xa, xb, da, db)
     fc = horner(coef, xc)

@@ -419,6 +419,7 @@ def fraction_curves_by_sigma(levels, alpha=1.0, indicator="S"):
     """
     plt = _plt()
     col = f"fraction_{indicator}"
+    modality = f"modality_{indicator}"
     lv = levels[levels["alpha"] == alpha]
     sigmas = sorted(lv["sigma"].unique())
     if not sigmas:
@@ -436,15 +437,13 @@ def fraction_curves_by_sigma(levels, alpha=1.0, indicator="S"):
         below = e < h4
         ax0.plot((e[below] - h1) / (h4 - h1), f[below], "-", color=color, lw=1.2, label=label)
         ax1.plot(e[~below] - h4, f[~below], "-", color=color, lw=1.2, label=label)
-        if f"modality_{indicator}" in part:  # levels decided whole by the single-peak rule
-            one = part[f"modality_{indicator}"].to_numpy() == 1
-            ax0.plot((e[below & one] - h1) / (h4 - h1), f[below & one], "x", color=color, ms=5)
-            ax1.plot(e[~below & one] - h4, f[~below & one], "x", color=color, ms=5)
         i = int(np.argmax(f))
         row = {"sigma": sigma, "levels": len(part), "max_fraction": f[i], "energy_at_max": e[i],
                "above_H4_at_max": e[i] - h4}
-        modality = f"modality_{indicator}"
         if modality in part:
+            one = part[modality].to_numpy() == 1  # levels decided whole by the single-peak rule
+            ax0.plot((e[below & one] - h1) / (h4 - h1), f[below & one], "x", color=color, ms=5)
+            ax1.plot(e[~below & one] - h4, f[~below & one], "x", color=color, ms=5)
             two = part[modality].to_numpy() == 2
             j = int(np.argmax(np.where(two, f, -np.inf))) if two.any() else None
             row["max_fraction_two_peaked"] = f[j] if j is not None else np.nan

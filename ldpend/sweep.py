@@ -627,8 +627,9 @@ def sweep_status(path) -> pd.DataFrame:
     the pair is finished).
     """
     store = Store.open(path, None, create=False)
+    requested = store.requested_levels()
     rows = {}
-    for lv in store.requested_levels():
+    for lv in requested:
         r = rows.setdefault((lv.alpha, lv.sigma), {"alpha": lv.alpha, "sigma": lv.sigma, "levels": 0,
                                                     "levels_done": 0, "chunks": 0, "chunks_done": 0})
         r["levels"] += 1
@@ -637,13 +638,12 @@ def sweep_status(path) -> pd.DataFrame:
         r["chunks_done"] += len(store.done_chunks(lv))
     out = pd.DataFrame(list(rows.values()), columns=["alpha", "sigma", "levels", "levels_done", "chunks",
                                                      "chunks_done"])
-    cost = {"core_hours": math.nan, "ms_per_point": math.nan, "median_level_s": math.nan}
-    for k, v in cost.items():
-        out[k] = v
+    for k in ("core_hours", "ms_per_point", "median_level_s"):
+        out[k] = math.nan
     lv = read_levels(path)
     if not lv.empty and "seconds" in lv.columns:
-        requested = {(lv_.alpha, lv_.sigma, lv_.energy) for lv_ in store.requested_levels()}
-        lv = lv[[(a, s_, e) in requested for a, s_, e in zip(lv["alpha"], lv["sigma"], lv["energy"])]]
+        keys = {(r.alpha, r.sigma, r.energy) for r in requested}
+        lv = lv[[k in keys for k in zip(lv["alpha"], lv["sigma"], lv["energy"])]]
         for i, r in out.iterrows():
             part = lv[(lv["alpha"] == r["alpha"]) & (lv["sigma"] == r["sigma"])]
             sec = part["seconds"].to_numpy(dtype=float)
