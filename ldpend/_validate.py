@@ -16,7 +16,7 @@ def positive_scalar(name: str, value) -> float:
     """Return ``value`` as a float, or raise if it is not a finite number > 0."""
     x = finite_scalar(name, value)
     if x <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
+        raise ValueError(f"{name} must be > 0, got {x:g}")
     return x
 
 
@@ -28,7 +28,7 @@ def finite_scalar(name: str, value) -> float:
         raise ValueError(f"{name} must be a real number, got {value!r}")
     x = float(value)
     if not math.isfinite(x):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise ValueError(f"{name} must be finite, got {x}")
     return x
 
 
@@ -37,7 +37,7 @@ def positive_int(name: str, value) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Integral, np.integer)):
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
     if value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        raise ValueError(f"{name} must be an integer >= 1, got {int(value)}")
     return int(value)
 
 
@@ -45,7 +45,7 @@ def tolerance(name: str, value) -> float:
     """A relative or absolute tolerance: finite, > 0 and < 1."""
     x = positive_scalar(name, value)
     if x >= 1.0:
-        raise ValueError(f"{name} must be < 1, got {value!r}")
+        raise ValueError(f"{name} must be < 1, got {x:g}")
     return x
 
 
@@ -53,7 +53,7 @@ def ld_exponent(value) -> float:
     """The exponent p of the p-norm LD, 0 < p <= 1 (paper, section 3)."""
     x = positive_scalar("p", value)
     if x > 1.0:
-        raise ValueError(f"p must satisfy 0 < p <= 1, got {value!r}")
+        raise ValueError(f"p must satisfy 0 < p <= 1, got {x:g}")
     return x
 
 
