@@ -29,13 +29,18 @@ __all__ = ["Fit", "r_squared", "fit_exponential", "fit_linear", "growth_window",
 
 @dataclass(frozen=True)
 class Fit:
-    """A fitted model: ``kind`` ("exp_growth", "exp_decay" or "linear"), parameters, R², points used."""
+    """A fitted model: ``kind`` ("exp_growth", "exp_decay" or "linear"), parameters, R², points used.
+
+    ``B_se`` (exponentials only): the standard error of the rate ``B`` from the least-squares
+    covariance, with the residual variance as the noise level (NaN where it cannot be estimated).
+    """
 
     kind: str
     A: float
     B: float
     r2: float
     n: int
+    B_se: float = float("nan")
 
     def __call__(self, x):
         x = np.asarray(x, dtype=float)
@@ -109,12 +114,13 @@ def fit_exponential(x, y, kind="exp_decay") -> Fit:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", OptimizeWarning)
         try:
-            (a, b), _ = curve_fit(model, x, y, p0=p0, maxfev=20000)
+            (a, b), cov = curve_fit(model, x, y, p0=p0, maxfev=20000)
+            b_se = float(np.sqrt(cov[1, 1])) if np.isfinite(cov[1, 1]) and cov[1, 1] >= 0 else float("nan")
         except RuntimeError:  # no convergence: keep the log-linear estimate
-            a, b = p0
+            (a, b), b_se = p0, float("nan")
     big_a = float(a * np.exp(-sign * b * x0))
     fit = Fit(kind, big_a, float(b), 0.0, int(x.size))
-    return Fit(kind, big_a, float(b), r_squared(y, fit(x)), int(x.size))
+    return Fit(kind, big_a, float(b), r_squared(y, fit(x)), int(x.size), b_se)
 
 
 def growth_window(pend: DoublePendulum):
@@ -147,8 +153,9 @@ def fit_table(levels, alpha=1.0, indicator="S", regimes=("growth", "decay"), min
     Returns
     -------
     DataFrame
-        One row per (sigma, regime): ``A, B, R2_exp`` of :math:`A e^{\\pm B x}`, ``M, N, R2_lin``
-        of :math:`M x + N`, and the number of levels used.
+        One row per (sigma, regime): ``A, B, B_se, R2_exp`` of :math:`A e^{\\pm B x}` (``B_se``:
+        the standard error of ``B``, :class:`Fit`), ``M, N, R2_lin`` of :math:`M x + N`, and the
+        number of levels used.
     """
     rows = []
     lv = levels[levels["alpha"] == alpha]
@@ -164,5 +171,5 @@ def fit_table(levels, alpha=1.0, indicator="S", regimes=("growth", "decay"), min
             e = fit_exponential(x, y, "exp_growth" if regime == "growth" else "exp_decay")
             lin = fit_linear(x, y)
             rows.append({"sigma": float(sigma), "regime": regime, "levels": len(win), "A": e.A, "B": e.B,
-                         "R2_exp": e.r2, "M": lin.A, "N": lin.B, "R2_lin": lin.r2})
+                         "B_se": e.B_se, "R2_exp": e.r2, "M": lin.A, "N": lin.B, "R2_lin": lin.r2})
     return pd.DataFrame(rows)

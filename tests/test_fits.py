@@ -76,3 +76,17 @@ def test_fit_table_recovers_synthetic_decay_and_growth():
     np.testing.assert_allclose(table["B"], [0.9, 0.03, 0.9, 0.03], rtol=1e-6)
     assert (table["R2_lin"] < 1.0).all()
     assert fit_table(pd.DataFrame(rows), min_levels=100).empty
+
+
+def test_rate_standard_error_covers_the_true_rate():
+    """B_se is the rate's sampling error: on binomial fractions (100 points per level, as the
+    book's sweeps) the interval B +- 2 B_se holds the true rate in about 90 % of fits (a B_se
+    half as large would give ~68 %, twice as large ~100 %)."""
+    rng = np.random.default_rng(0)
+    x = 10.0 + np.arange(130.0)
+    c = 0.6 * np.exp(-0.03 * (x - 10.0))
+    fits = [fit_exponential(x, rng.binomial(100, c) / 100) for _ in range(200)]
+    assert all(np.isfinite(f.B_se) and f.B_se > 0 for f in fits)
+    cover = np.mean([abs(f.B - 0.03) < 2 * f.B_se for f in fits])
+    assert 0.8 <= cover <= 0.99, cover
+    assert np.isnan(fit_linear(x, c).B_se)
