@@ -63,7 +63,7 @@ from .threshold import classify
 
 __all__ = [
     "Level", "SweepSettings", "paper_energies", "paper_grid", "make_grid", "task_seed", "task_points",
-    "run_task", "Store", "run_sweep", "sweep_status", "read_points", "read_levels",
+    "run_task", "Store", "run_sweep", "sweep_status", "read_points", "read_levels", "compare_stores",
     "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET",
 ]
 
@@ -653,3 +653,66 @@ def sweep_status(path) -> pd.DataFrame:
             out.loc[i, "ms_per_point"] = 1e3 * np.nansum(sec) / part["n_points"][np.isfinite(sec)].sum()
             out.loc[i, "median_level_s"] = float(np.nanmedian(sec))
     return out
+
+
+def compare_stores(a, b, indicators=INDICATORS):
+    """How two stores differ on the levels they share: level decisions and point values.
+
+    Meant for the same points computed twice (another code version, tolerance or LD mode):
+    the points of each common level must coincide (same seeds, so same ``theta1``, ``p1``),
+    which is checked.  Per indicator X:
+
+    * ``levels``: common levels; ``modality_flips``: levels whose histogram of X has one peak
+      in one store and two in the other (the single-peak rule then decides the level whole);
+      ``fraction_mean_abs_diff``, ``fraction_max_abs_diff``, ``levels_diff_gt_0.05``: the
+      chaotic fractions;
+    * ``points``; ``class_diff``: points classified differently, each store using its own level
+      thresholds; ``class_diff_common``: the same with ``b``'s thresholds applied to both (what
+      the change of the values alone does); ``median_abs_dlog10``: median of
+      ``|log10 X_a - log10 X_b|``.
+
+    Parameters
+    ----------
+    a, b : path-like
+        Store directories (or any folders with the ``points/`` and ``levels/`` layout).
+    indicators : sequence of str
+        Which of D, R, C, S.
+
+    Returns
+    -------
+    summary : DataFrame
+        One row per indicator, the columns above.
+    levels : DataFrame
+        The common levels with ``fraction_X`` and ``modality_X`` of both (suffixes ``_a``, ``_b``).
+    """
+    key = ["alpha", "sigma", "energy"]
+    la, lb = read_levels(a), read_levels(b)
+    levels = la.merge(lb, on=key, suffixes=("_a", "_b"))
+    if levels.empty:
+        raise ValueError(f"the stores {a} and {b} have no level in common")
+    pa, pb = read_points(a), read_points(b)
+    pts = pa.merge(pb, on=[*key, "chunk", "index"], suffixes=("_a", "_b")).merge(levels, on=key)
+    if len(pts) != int(levels["n_points_a"].sum()) or not (
+            np.array_equal(pts["theta1_a"], pts["theta1_b"]) and np.array_equal(pts["p1_a"], pts["p1_b"])):
+        raise ValueError("the common levels of the two stores do not hold the same points "
+                         "(other seeds or ensemble sizes): compare their fractions instead")
+    rows = []
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for x in indicators:
+            if x not in INDICATORS:
+                raise ValueError(f"unknown indicator {x!r}; expected one of {INDICATORS}")
+            va, vb = np.log10(pts[f"{x}_a"].to_numpy(float)), np.log10(pts[f"{x}_b"].to_numpy(float))
+            ta, tb = pts[f"log10_threshold_{x}_a"].to_numpy(float), pts[f"log10_threshold_{x}_b"].to_numpy(float)
+            df = (levels[f"fraction_{x}_a"] - levels[f"fraction_{x}_b"]).abs()
+            dlog = np.abs(va - vb)
+            rows.append({
+                "indicator": x, "levels": len(levels),
+                "modality_flips": int((levels[f"modality_{x}_a"] != levels[f"modality_{x}_b"]).sum()),
+                "fraction_mean_abs_diff": float(df.mean()), "fraction_max_abs_diff": float(df.max()),
+                "levels_diff_gt_0.05": int((df > 0.05).sum()), "points": len(pts),
+                "class_diff": int(np.sum((va > ta) != (vb > tb))),
+                "class_diff_common": int(np.sum((va > tb) != (vb > tb))),
+                "median_abs_dlog10": float(np.nanmedian(dlog[np.isfinite(dlog)])) if np.isfinite(dlog).any() else math.nan,
+            })
+    cols = [*key] + [f"{k}_{x}_{s}" for x in indicators for k in ("fraction", "modality") for s in "ab"]
+    return pd.DataFrame(rows), levels[cols]

@@ -239,3 +239,49 @@ def test_level_summaries_are_merged_per_pair(tmp_path):
     rebuilt = S.run_sweep(path, more, SETTINGS, executor="serial", progress=False, log=calls.append)
     assert "0 to compute" in calls[0]
     pd.testing.assert_frame_equal(rebuilt.drop(columns="seconds"), out.drop(columns="seconds"))
+
+
+def test_compare_stores_finds_what_changed(reference, tmp_path):
+    import shutil
+
+    same, _ = S.compare_stores(reference, reference)
+    assert (same[["modality_flips", "class_diff", "class_diff_common", "levels_diff_gt_0.05"]] == 0).all().all()
+    assert (same["fraction_max_abs_diff"] == 0).all() and (same["median_abs_dlog10"] == 0).all()
+    assert (same["points"] == len(LEVELS) * SETTINGS.n_points).all()
+    # a copy in which one level's S values of all points grew 1000x and its summary was redone
+    other = tmp_path / "other"
+    shutil.copytree(reference, other)
+    lv = LEVELS[1]
+    pts_file = other / "points" / lv.name
+    pts_file = pts_file.with_name(pts_file.name + ".parquet")
+    pts = pd.read_parquet(pts_file)
+    pts["S"] *= 1e3
+    pts.to_parquet(pts_file)
+    summ = S.read_levels(other)
+    row = summ[summ.sigma == lv.sigma].copy()
+    row["fraction_S"] = 1.0 - row["fraction_S"]
+    row["modality_S"] = 3 - row["modality_S"]
+    shutil.rmtree(other / "levels")
+    (other / "levels").mkdir()
+    pd.concat([summ[summ.sigma != lv.sigma], row]).to_parquet(other / "levels" / "all.parquet")
+    diff, levels = S.compare_stores(reference, other)
+    d = diff.set_index("indicator")
+    assert d.loc["S", "modality_flips"] == 1 and d.loc["D", "modality_flips"] == 0
+    assert d.loc["S", "fraction_max_abs_diff"] == pytest.approx(abs(1 - 2 * levels.fraction_S_a.iloc[1]))
+    assert d.loc["S", "median_abs_dlog10"] == pytest.approx(1.5)  # half the points moved by 3 decades
+    assert d.loc["D", "class_diff"] == d.loc["D", "class_diff_common"] == 0
+    with pytest.raises(ValueError, match="indicator"):
+        S.compare_stores(reference, other, indicators=["X"])
+    # other points at the same levels, or no common level, are refused
+    moved = tmp_path / "moved"
+    shutil.copytree(reference, moved)
+    for f in (moved / "points").rglob("*.parquet"):
+        df = pd.read_parquet(f)
+        df["theta1"] += 1e-3
+        df.to_parquet(f)
+    with pytest.raises(ValueError, match="same points"):
+        S.compare_stores(reference, moved)
+    empty = tmp_path / "empty"
+    (empty / "levels").mkdir(parents=True)
+    with pytest.raises(ValueError, match="no level in common"):
+        S.compare_stores(reference, empty)
