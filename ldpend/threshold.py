@@ -34,6 +34,13 @@ is judged.  The rules implemented here, all parameters of :func:`histogram_thres
   :math:`\delta` of order :math:`10^{-1}`.
 * **No finite value**: modality 0, threshold NaN, every point unclassified (NA).
 
+How stable the rule's decision is for one ensemble (:func:`bootstrap_classification`, and
+:func:`bootstrap_levels` for every level of a sweep): the whole rule rerun on ensembles resampled
+with replacement.  The spread of the resampled fractions includes the threshold's own
+variability, which the binomial standard error :math:`\sqrt{f(1-f)/n}` leaves out, and the
+share of resamples that keep the level's modality says whether a level sits on the edge between
+one peak and two (its fraction then jumps between "all or nothing" and a two-peak split).
+
 A second reading of single-peaked levels, for a sweep (:func:`pair_single_peak_rule`): judge
 the lone peak against the thresholds the rule itself found at the two-peaked levels of the same
 (alpha, sigma), instead of a fixed level.  It is not the default; the book's *Validation*
@@ -52,7 +59,7 @@ from . import _validate
 from .indicators import INDICATORS
 
 __all__ = ["ThresholdResult", "histogram_threshold", "classify", "Classification", "chaotic_fraction",
-           "single_peak_levels", "pair_single_peak_rule"]
+           "single_peak_levels", "pair_single_peak_rule", "bootstrap_classification", "bootstrap_levels"]
 
 
 @dataclass
@@ -331,3 +338,82 @@ def pair_single_peak_rule(points, levels, indicators=INDICATORS, min_two_peaked=
         out[f"peak_{name}"] = lone
         out[f"pair_fraction_{name}"] = frac
     return out
+
+
+def bootstrap_classification(table, indicators=INDICATORS, *, n_boot=100, seed=0, spacing=None, **classify_kw):
+    r"""The chaotic fraction's sampling spread with the threshold re-read: :func:`classify` on resamples.
+
+    ``n_boot`` ensembles of ``len(table)`` rows are drawn from ``table`` with replacement
+    (``numpy.random.default_rng(seed)``) and classified with the same rule (thresholds,
+    modality and single-peak levels recomputed from each resample).
+
+    Parameters
+    ----------
+    table : DataFrame
+        A :func:`~ldpend.chaos_indicators` table (or one level's rows of a sweep's points).
+    indicators : sequence of str
+    n_boot : int
+        Number of resamples.
+    seed : int
+    spacing : float, optional
+        Neighbour spacing (default: ``table.attrs["spacing"]``), for :func:`single_peak_levels`.
+    **classify_kw
+        Passed to :func:`classify` (``delta``, ``bins``, ``min_prominence``).
+
+    Returns
+    -------
+    DataFrame
+        One row per indicator: ``fraction`` and ``modality`` of the ensemble itself,
+        ``se_binomial`` :math:`\sqrt{f(1-f)/n}`, ``se_bootstrap`` (standard deviation of the
+        resampled fractions), ``lo``, ``hi`` (their 5 % and 95 % quantiles) and
+        ``same_modality`` (share of resamples with the ensemble's modality).
+    """
+    n_boot = _validate.positive_int("n_boot", n_boot)
+    if spacing is None:
+        spacing = table.attrs.get("spacing") if isinstance(table, pd.DataFrame) else None
+    base = classify(table, indicators, spacing=spacing, **classify_kw)
+    rng = np.random.default_rng(seed)
+    n = len(table)
+    fr = {x: np.empty(n_boot) for x in indicators}
+    mod = {x: np.empty(n_boot, dtype=int) for x in indicators}
+    for b in range(n_boot):
+        res = classify(table.iloc[rng.integers(0, n, n)].reset_index(drop=True), indicators, spacing=spacing,
+                       **classify_kw)
+        for x in indicators:
+            fr[x][b] = res.fractions[x]
+            mod[x][b] = res.thresholds[x].modality
+    rows = []
+    for x in indicators:
+        f = base.fractions[x]
+        k = int(base.table[f"chaotic_{x}"].notna().sum())  # the classified points
+        rows.append({"indicator": x, "fraction": f, "modality": base.thresholds[x].modality,
+                     "se_binomial": math.sqrt(f * (1 - f) / k) if k else math.nan,
+                     "se_bootstrap": float(np.nanstd(fr[x], ddof=1)) if n_boot > 1 else math.nan,
+                     "lo": float(np.nanquantile(fr[x], 0.05)), "hi": float(np.nanquantile(fr[x], 0.95)),
+                     "same_modality": float(np.mean(mod[x] == base.thresholds[x].modality))})
+    return pd.DataFrame(rows).set_index("indicator")
+
+
+def bootstrap_levels(points, indicators=INDICATORS, *, n_boot=100, seed=0, spacing, progress=False, **classify_kw):
+    """:func:`bootstrap_classification` for every level of a sweep's points (one seed per level).
+
+    ``points``: :func:`ldpend.sweep.read_points` rows (``alpha, sigma, energy`` and the indicator
+    columns); ``spacing``: the sweep's neighbour spacing.  Returns one row per (level, indicator)
+    with ``alpha, sigma, energy, indicator`` and the columns of :func:`bootstrap_classification`.
+    """
+    spacing = _validate.positive_scalar("spacing", spacing)
+    key = ["alpha", "sigma", "energy"]
+    groups = list(points.groupby(key, sort=True))
+    if progress:
+        from tqdm.auto import tqdm
+
+        groups = tqdm(groups, desc="bootstrap", unit="level")
+    out = []
+    for i, (lv, part) in enumerate(groups):
+        res = bootstrap_classification(part.reset_index(drop=True), indicators, n_boot=n_boot, seed=[seed, i],
+                                       spacing=spacing, **classify_kw).reset_index()
+        out.append(res.assign(alpha=lv[0], sigma=lv[1], energy=lv[2]))
+    if not out:
+        raise ValueError("points holds no level")
+    res = pd.concat(out, ignore_index=True)
+    return res[[*key, *[c for c in res.columns if c not in key]]]

@@ -183,3 +183,46 @@ def test_pair_single_peak_rule_bad_input():
         pair_single_peak_rule(pts.drop(columns="S"), lv)
     with pytest.raises(ValueError, match="min_two_peaked"):
         pair_single_peak_rule(pts, lv, min_two_peaked=0)
+
+
+def test_bootstrap_of_a_clear_split_matches_the_binomial_error():
+    from ldpend.threshold import bootstrap_classification
+
+    t = _table(np.random.default_rng(3), n_reg=30, n_cha=70)
+    b = bootstrap_classification(t, n_boot=200, seed=1)
+    assert list(b.index) == list(L.INDICATORS)
+    assert (b.fraction == 0.7).all() and (b.modality == 2).all() and (b.same_modality == 1.0).all()
+    assert np.allclose(b.se_binomial, math.sqrt(0.7 * 0.3 / 100))
+    # the threshold never moves across a population here: only the binomial spread is left
+    assert np.all(np.abs(b.se_bootstrap / b.se_binomial - 1) < 0.2)
+    assert (b.lo < 0.7).all() and (b.hi > 0.7).all()
+    again = bootstrap_classification(t, n_boot=200, seed=1)
+    pd.testing.assert_frame_equal(b, again)  # seeded
+
+
+def test_bootstrap_finds_a_level_on_the_edge_between_one_peak_and_two():
+    from ldpend.threshold import bootstrap_classification
+
+    # 4 regular orbits among 100: one peak, decided whole (all chaotic), with a binomial error of 0
+    t = _table(np.random.default_rng(3), n_reg=4, n_cha=96)
+    b = bootstrap_classification(t, indicators=["D", "S"], n_boot=200, seed=1)
+    assert (b.modality == 1).all() and (b.fraction == 1.0).all() and (b.se_binomial == 0).all()
+    # resamples often show the small population as a second peak: the decision is not stable
+    assert (b.same_modality < 0.9).all() and (b.se_bootstrap > 0.02).all() and (b.lo < 1.0).all()
+
+
+def test_bootstrap_levels_and_bad_input():
+    from ldpend.threshold import bootstrap_classification, bootstrap_levels
+
+    rng = np.random.default_rng(4)
+    a, b = _table(rng, n_reg=30, n_cha=70), _table(rng, n_reg=60, n_cha=40)
+    pts = pd.concat([a.assign(alpha=1.0, sigma=8.0, energy=5.0), b.assign(alpha=1.0, sigma=8.0, energy=6.0)])
+    out = bootstrap_levels(pts, indicators=["S"], n_boot=20, spacing=1e-4)
+    assert list(out.energy) == [5.0, 6.0] and list(out.indicator) == ["S", "S"]
+    assert list(out.fraction) == [0.7, 0.4]
+    with pytest.raises(ValueError, match="n_boot"):
+        bootstrap_classification(a, n_boot=0)
+    with pytest.raises(ValueError, match="spacing"):
+        bootstrap_levels(pts, spacing=-1)
+    with pytest.raises(ValueError, match="no level"):
+        bootstrap_levels(pts.iloc[:0], spacing=1e-4)
