@@ -655,7 +655,7 @@ def sweep_status(path) -> pd.DataFrame:
     return out
 
 
-def compare_stores(a, b, indicators=INDICATORS):
+def compare_stores(a, b, indicators=INDICATORS, by=()):
     """How two stores differ on the levels they share: level decisions and point values.
 
     Meant for the same points computed twice (another code version, tolerance or LD mode):
@@ -677,11 +677,13 @@ def compare_stores(a, b, indicators=INDICATORS):
         Store directories (or any folders with the ``points/`` and ``levels/`` layout).
     indicators : sequence of str
         Which of D, R, C, S.
+    by : sequence of str
+        Level columns (``"alpha"``, ``"sigma"``, ``"energy"``) to break the summary down by.
 
     Returns
     -------
     summary : DataFrame
-        One row per indicator, the columns above.
+        One row per indicator (per group of ``by`` and indicator), the columns above.
     levels : DataFrame
         The common levels with ``fraction_X`` and ``modality_X`` of both (suffixes ``_a``, ``_b``).
     """
@@ -696,23 +698,31 @@ def compare_stores(a, b, indicators=INDICATORS):
             np.array_equal(pts["theta1_a"], pts["theta1_b"]) and np.array_equal(pts["p1_a"], pts["p1_b"])):
         raise ValueError("the common levels of the two stores do not hold the same points "
                          "(other seeds or ensemble sizes): compare their fractions instead")
+    by = list(by)
+    if not set(by) <= set(key):
+        raise ValueError(f"by must name level columns {key}, got {by!r}")
+    for x in indicators:
+        if x not in INDICATORS:
+            raise ValueError(f"unknown indicator {x!r}; expected one of {INDICATORS}")
     rows = []
+    groups = [((), levels, pts)] if not by else [
+        (g if isinstance(g, tuple) else (g,), lv, pts.merge(lv[key], on=key)) for g, lv in levels.groupby(by)]
     with np.errstate(divide="ignore", invalid="ignore"):
-        for x in indicators:
-            if x not in INDICATORS:
-                raise ValueError(f"unknown indicator {x!r}; expected one of {INDICATORS}")
-            va, vb = np.log10(pts[f"{x}_a"].to_numpy(float)), np.log10(pts[f"{x}_b"].to_numpy(float))
-            ta, tb = pts[f"log10_threshold_{x}_a"].to_numpy(float), pts[f"log10_threshold_{x}_b"].to_numpy(float)
-            df = (levels[f"fraction_{x}_a"] - levels[f"fraction_{x}_b"]).abs()
-            dlog = np.abs(va - vb)
-            rows.append({
-                "indicator": x, "levels": len(levels),
-                "modality_flips": int((levels[f"modality_{x}_a"] != levels[f"modality_{x}_b"]).sum()),
-                "fraction_mean_abs_diff": float(df.mean()), "fraction_max_abs_diff": float(df.max()),
-                "levels_diff_gt_0.05": int((df > 0.05).sum()), "points": len(pts),
-                "class_diff": int(np.sum((va > ta) != (vb > tb))),
-                "class_diff_common": int(np.sum((va > tb) != (vb > tb))),
-                "median_abs_dlog10": float(np.nanmedian(dlog[np.isfinite(dlog)])) if np.isfinite(dlog).any() else math.nan,
-            })
+        for g, lv, pp in groups:
+            for x in indicators:
+                va, vb = np.log10(pp[f"{x}_a"].to_numpy(float)), np.log10(pp[f"{x}_b"].to_numpy(float))
+                ta = pp[f"log10_threshold_{x}_a"].to_numpy(float)
+                tb = pp[f"log10_threshold_{x}_b"].to_numpy(float)
+                df = (lv[f"fraction_{x}_a"] - lv[f"fraction_{x}_b"]).abs()
+                dlog = np.abs(va - vb)
+                rows.append({
+                    **dict(zip(by, g)), "indicator": x, "levels": len(lv),
+                    "modality_flips": int((lv[f"modality_{x}_a"] != lv[f"modality_{x}_b"]).sum()),
+                    "fraction_mean_abs_diff": float(df.mean()), "fraction_max_abs_diff": float(df.max()),
+                    "levels_diff_gt_0.05": int((df > 0.05).sum()), "points": len(pp),
+                    "class_diff": int(np.sum((va > ta) != (vb > tb))),
+                    "class_diff_common": int(np.sum((va > tb) != (vb > tb))),
+                    "median_abs_dlog10": float(np.median(dlog[np.isfinite(dlog)])) if np.isfinite(dlog).any() else math.nan,
+                })
     cols = [*key] + [f"{k}_{x}_{s}" for x in indicators for k in ("fraction", "modality") for s in "ab"]
     return pd.DataFrame(rows), levels[cols]

@@ -270,8 +270,13 @@ def test_compare_stores_finds_what_changed(reference, tmp_path):
     assert d.loc["S", "fraction_max_abs_diff"] == pytest.approx(abs(1 - 2 * levels.fraction_S_a.iloc[1]))
     assert d.loc["S", "median_abs_dlog10"] == pytest.approx(1.5)  # half the points moved by 3 decades
     assert d.loc["D", "class_diff"] == d.loc["D", "class_diff_common"] == 0
+    per = S.compare_stores(reference, other, indicators=["S"], by=["sigma"])[0].set_index("sigma")
+    assert per.loc[lv.sigma, "modality_flips"] == 1 and per.loc[lv.sigma, "median_abs_dlog10"] == pytest.approx(3.0)
+    assert per.drop(index=lv.sigma)[["modality_flips", "median_abs_dlog10"]].eq(0).all().all()
     with pytest.raises(ValueError, match="indicator"):
         S.compare_stores(reference, other, indicators=["X"])
+    with pytest.raises(ValueError, match="by must"):
+        S.compare_stores(reference, other, by=["seed"])
     # other points at the same levels, or no common level, are refused
     moved = tmp_path / "moved"
     shutil.copytree(reference, moved)
