@@ -592,12 +592,34 @@ def read_points(path) -> pd.DataFrame:
     compaction), so no point is read twice.
     """
     folder = Path(path) / "points"
-    files = sorted(folder.rglob("*.parquet")) if folder.exists() else []
-    keep = [f for f in files if not (f.name.startswith("chunk_") and (f.parent.parent / f"{f.parent.name}.parquet").exists())]
-    if not keep:
+
+    def listing():
+        files = sorted(folder.rglob("*.parquet")) if folder.exists() else []
+        return [f for f in files
+                if not (f.name.startswith("chunk_") and (f.parent.parent / f"{f.parent.name}.parquet").exists())]
+
+    df = _read_files(listing)
+    if df is None:
         return pd.DataFrame(columns=POINT_COLUMNS)
-    df = pd.concat([pd.read_parquet(f) for f in keep], ignore_index=True)
     return df.sort_values(["alpha", "sigma", "energy", "index"], kind="stable").reset_index(drop=True)
+
+
+def _read_files(listing, attempts=5):
+    """Concatenate the Parquet files that ``listing()`` names (None if there are none).
+
+    A sweep running beside the reader merges finished files and removes the parts; a file that
+    vanishes between the listing and its reading makes the whole listing be taken again.
+    """
+    for attempt in range(attempts):
+        files = listing()
+        if not files:
+            return None
+        try:
+            return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+        except FileNotFoundError:
+            if attempt == attempts - 1:
+                raise
+            time.sleep(0.2)
 
 
 def read_levels(path) -> pd.DataFrame:
@@ -611,10 +633,9 @@ def read_levels(path) -> pd.DataFrame:
 
 
 def _read_dir(folder: Path, columns, order) -> pd.DataFrame:
-    files = sorted(folder.rglob("*.parquet")) if folder.exists() else []
-    if not files:
+    df = _read_files(lambda: sorted(folder.rglob("*.parquet")) if folder.exists() else [])
+    if df is None:
         return pd.DataFrame(columns=columns or order)
-    df = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
     return df.sort_values(order, kind="stable").reset_index(drop=True)
 
 

@@ -290,3 +290,18 @@ def test_compare_stores_finds_what_changed(reference, tmp_path):
     (empty / "levels").mkdir(parents=True)
     with pytest.raises(ValueError, match="no level in common"):
         S.compare_stores(reference, empty)
+
+
+def test_reading_a_store_while_a_sweep_merges_its_files(reference, tmp_path):
+    """A file that vanishes between listing and reading (a running sweep merged it) is re-listed."""
+    real = sorted((reference / "points").rglob("*.parquet"))
+    calls = []
+
+    def listing():
+        calls.append(1)
+        return [tmp_path / "gone.parquet", *real] if len(calls) == 1 else real
+
+    df = S._read_files(listing)
+    assert len(calls) == 2 and len(df) == len(S.read_points(reference))
+    with pytest.raises(FileNotFoundError):
+        S._read_files(lambda: [tmp_path / "gone.parquet"], attempts=2)
