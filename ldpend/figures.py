@@ -409,8 +409,9 @@ def fraction_curves_by_sigma(levels, alpha=1.0, indicator="S"):
     The critical energies differ from one sigma to the next, so the energy axis is split where
     the paper's grid changes: the left panel shows the levels in [H1, H4) against the normalised
     energy (H0 - H1) / (H4 - H1) (the paper's 40 uniform levels), the right panel those at and above
-    H4 against H0 - H4 (the paper's unit steps); crosses mark levels whose histogram has a single
-    peak (when the table has the modality column).  ``levels``: level summaries
+    H4 against H0 - H4 (the paper's unit steps).  When the table has the modality column, the
+    curves join the two-peaked levels and crosses mark, unjoined, the levels whose histogram has a
+    single peak (decided whole, 0 or 1, they would otherwise draw spikes).  ``levels``: level summaries
     (:func:`ldpend.sweep.read_levels`).  Returns the figure and a table with one row per sigma:
     the number of levels, the maximum fraction, the energy where it is attained and its distance
     above H4, the same maximum over the levels whose histogram has two peaks (when the table
@@ -435,8 +436,10 @@ def fraction_curves_by_sigma(levels, alpha=1.0, indicator="S"):
         color = cmap(k / max(1, len(sigmas) - 1))
         label = rf"$\sigma = 2^{{{int(round(np.log2(sigma)))}}}$"
         below = e < h4
-        ax0.plot((e[below] - h1) / (h4 - h1), f[below], "-", color=color, lw=1.2, label=label)
-        ax1.plot(e[~below] - h4, f[~below], "-", color=color, lw=1.2, label=label)
+        # the curve joins the levels not decided whole by the single-peak rule (all, without modality)
+        keep = part[modality].to_numpy() != 1 if modality in part else np.ones(e.size, dtype=bool)
+        ax0.plot((e[below & keep] - h1) / (h4 - h1), f[below & keep], "-", color=color, lw=1.2, label=label)
+        ax1.plot(e[~below & keep] - h4, f[~below & keep], "-", color=color, lw=1.2, label=label)
         i = int(np.argmax(f))
         row = {"sigma": sigma, "levels": len(part), "max_fraction": f[i], "energy_at_max": e[i],
                "above_H4_at_max": e[i] - h4}

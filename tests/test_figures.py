@@ -76,6 +76,7 @@ def test_fraction_curves_by_sigma_splits_at_the_maximum_of_the_potential():
     left, right = fig.axes[0], fig.axes[1]
     assert len(left.lines) == 4 and len(right.lines) == 4  # a curve and the single-peak crosses per sigma
     assert len(left.lines[3].get_xdata()) == 1 and len(right.lines[3].get_xdata()) == 0
+    assert len(left.lines[2].get_xdata()) == 4  # the curve skips the single-peaked level
     x = left.lines[0].get_xdata()
     assert x.min() == 0.0 and x.max() < 1.0  # normalised energy below H4
     assert right.lines[2].get_xdata().min() == 0.0
