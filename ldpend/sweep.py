@@ -676,6 +676,11 @@ def sweep_status(path) -> pd.DataFrame:
     return out
 
 
+def _chaotic(log_values, log_threshold):
+    """The histogram rule's verdict (:meth:`ldpend.threshold.ThresholdResult.classify`) on log10 values."""
+    return (log_values > log_threshold) | np.isposinf(log_values)
+
+
 def compare_stores(a, b, indicators=INDICATORS, by=()):
     """How two stores differ on the levels they share: level decisions and point values.
 
@@ -741,8 +746,8 @@ def compare_stores(a, b, indicators=INDICATORS, by=()):
                     "modality_flips": int((lv[f"modality_{x}_a"] != lv[f"modality_{x}_b"]).sum()),
                     "fraction_mean_abs_diff": float(df.mean()), "fraction_max_abs_diff": float(df.max()),
                     "levels_diff_gt_0.05": int((df > 0.05).sum()), "points": len(pp),
-                    "class_diff": int(np.sum((va > ta) != (vb > tb))),
-                    "class_diff_common": int(np.sum((va > tb) != (vb > tb))),
+                    "class_diff": int(np.sum(_chaotic(va, ta) != _chaotic(vb, tb))),
+                    "class_diff_common": int(np.sum(_chaotic(va, tb) != _chaotic(vb, tb))),
                     "median_abs_dlog10": float(np.median(dlog[np.isfinite(dlog)])) if np.isfinite(dlog).any() else math.nan,
                 })
     cols = [*key] + [f"{k}_{x}_{s}" for x in indicators for k in ("fraction", "modality") for s in "ab"]
