@@ -15,14 +15,18 @@ cost
     ``solve_ivp(DOP853)`` (one trajectory per (sigma, H0), NumPy right-hand side with the LD as
     a fifth equation, times five), the paper's mode (numba DOP853), the fast mode, and the two
     floors: the bare 4-D flow without LD by heyoka (same integrator and tolerance as the fast
-    mode: the issue's floor) and by ldpend's DOP853.  Then the core-hours of the paper's full
-    study and of the book's sweeps from the measured costs.
+    mode: the issue's floor) and by ldpend's DOP853.
 classification
     Ensembles of ``--n-class`` points at (alpha, sigma, H0) = (1, 1, 20) and (1, 8, 0): how often
     the fast and the paper's modes agree per indicator (each with its own histogram threshold),
     and a figure of where they disagree on the section; SALI (t_final = 2000) says which is right.
 
-Usage:  python benchmarks/fast_ld.py [--part accuracy|cost|classification|all] [--n-class 500]
+scale
+    The core-hours of the paper's full study and of the book's sweeps, from the stored sweeps'
+    own timings (``ldpend.sweep.study_cost``; no integration): the Figure 5 slice gives the cost
+    over (alpha, sigma), the full alpha = 1 sweep the cost of the full energy range.
+
+Usage:  python benchmarks/fast_ld.py [--part accuracy|cost|classification|scale|all] [--n-class 500]
 Results: benchmarks/results/fast_ld_<part>.txt (and fast_ld_classification.png).
 No wall-clock time is asserted anywhere: this script only prints.
 """
@@ -281,22 +285,37 @@ def part_cost():
     lines.append(f"targets: scipy/fast >= 400 ({'met' if tot.scipy_ms / tot.fast_ms >= 400 else 'NOT met'}), "
                  f"paper/fast >= 3 ({'met' if tot.paper_ms / tot.fast_ms >= 3 else 'NOT met'}), "
                  f"fast/floor <= 1.5 ({'met' if tot.fast_ms / tot.floor_heyoka_ms <= 1.5 else 'NOT met'})\n")
-    # Scale: the stored paper-mode sweep's own cost per point over all 170 levels (its tasks' timings);
-    # the fast mode's cost there is that times fast/paper measured here.
+    write("cost", lines)
+
+
+
+def part_scale():
+    """Core-hours of the paper's study and of the book's sweeps, from the stored sweeps' own timings."""
     from ldpend import sweep
 
-    stored = sweep.read_levels(Path(__file__).resolve().parent.parent / "data" / "alpha1_sigma8_n200")
-    paper_sweep_s = stored["seconds"].sum() / stored["n_points"].sum()
-    ratio = tot.fast_ms / tot.paper_ms
-    full = 81 * 170 * 10_000
-    book = 9 * 170 * 200
-    lines.append(f"\n## Scale (core-hours), from the stored sweep's {1e3 * paper_sweep_s:.0f} ms/point (paper mode, "
-                 "alpha = 1, sigma = 8, all 170 levels) and the fast/paper ratio measured above\n")
-    for name, npts in (("paper's full study (81 pairs x 170 levels x 1e4 points)", full),
-                       ("book: alpha = 1, 9 sigma_j x 170 levels x 200 points", book)):
-        lines.append(f"{name}: paper mode {npts * paper_sweep_s / 3600:.4g}, fast mode "
-                     f"{npts * paper_sweep_s * ratio / 3600:.4g}\n")
-    write("cost", lines)
+    data = Path(__file__).resolve().parent.parent / "data"
+    lines = [f"# Scale: core-hours from the stored sweeps' task timings (one core each, this project's "
+             f"2-core machine)\n# ldpend {L.__version__}, {platform.machine()}\n"]
+    hours, pairs = sweep.study_cost(data / "alpha1_fast_n100", data / "fig5_slice_n100")
+    lines.append(f"fast mode: {len(pairs)} pairs of the Figure 5 slice (16 energies each), scaled to the full "
+                 f"energy range by the alpha = 1 sweep's ratio at the same sigma: "
+                 f"{pairs.full_range_ms.min():.0f} to {pairs.full_range_ms.max():.0f} ms per point, mean "
+                 f"{pairs.full_range_ms.mean():.0f}\n")
+    # the paper's mode against the fast mode on the same pair, all 170 levels (alpha = 1, sigma = 8)
+    paper = sweep.read_levels(data / "alpha1_sigma8_n200")
+    fastlv = sweep.read_levels(data / "alpha1_fast_n100")
+    fastlv = fastlv[(fastlv.alpha == 1.0) & (fastlv.sigma == 8.0)]
+    paper_ms = 1e3 * paper.seconds.sum() / paper.n_points.sum()
+    fast_ms = 1e3 * fastlv.seconds.sum() / fastlv.n_points.sum()
+    lines.append(f"paper/fast at alpha = 1, sigma = 8 over its 170 levels: {paper_ms:.0f} / {fast_ms:.0f} ms per "
+                 f"point = {paper_ms / fast_ms:.2f}x (timings of runs that shared the 2 cores are upper bounds)\n")
+    lines.append(f"paper's full study (81 pairs x 170 levels x 1e4 points): fast mode {hours:,.0f}, paper mode about "
+                 f"{hours * paper_ms / fast_ms:,.0f} core-hours\n")
+    for name in ("alpha1_fast_n100", "alpha1_sigma8_n200", "fig5_slice_n100"):
+        st = sweep.sweep_status(data / name)
+        lines.append(f"book sweep data/{name}: {st.core_hours.sum():.2f} core-hours "
+                     f"({int(st.levels_done.sum())} of {int(st.levels.sum())} levels)\n")
+    write("scale", lines)
 
 
 def _timed(fn, pend, states, mode, rtol):
@@ -362,7 +381,7 @@ def write(part, lines):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["accuracy", "cost", "classification", "all"], default="all")
+    ap.add_argument("--part", choices=["accuracy", "cost", "classification", "scale", "all"], default="all")
     ap.add_argument("--n-class", type=int, default=500, help="points per ensemble of the classification part")
     args = ap.parse_args()
     if args.part in ("accuracy", "all"):
@@ -372,6 +391,8 @@ def main():
     if args.part in ("classification", "all"):
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
         part_classification(args.n_class)
+    if args.part in ("scale", "all"):
+        part_scale()
 
 
 if __name__ == "__main__":

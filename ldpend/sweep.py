@@ -63,7 +63,7 @@ from .threshold import classify
 
 __all__ = [
     "Level", "SweepSettings", "paper_energies", "paper_grid", "make_grid", "task_seed", "task_points",
-    "run_task", "Store", "run_sweep", "sweep_status", "read_points", "read_levels", "compare_stores",
+    "run_task", "Store", "run_sweep", "sweep_status", "study_cost", "read_points", "read_levels", "compare_stores",
     "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET",
 ]
 
@@ -674,6 +674,50 @@ def sweep_status(path) -> pd.DataFrame:
             out.loc[i, "ms_per_point"] = 1e3 * np.nansum(sec) / part["n_points"][np.isfinite(sec)].sum()
             out.loc[i, "median_level_s"] = float(np.nanmedian(sec))
     return out
+
+
+def study_cost(full, coarse, *, n_pairs=len(PAPER_ALPHAS) * len(PAPER_SIGMAS), n_levels=170,
+               n_points=10_000, reference_alpha=1.0):
+    r"""Core-hours of a study of ``n_pairs`` pairs x ``n_levels`` energies x ``n_points``, from stored timings.
+
+    A coarse store (few energies per pair, such as the Figure 5 slice) measures how the cost
+    per point varies over (α, σ); a full store (all energies, at ``alpha = reference_alpha``)
+    measures how much dearer the full energy range is than the coarse one's energies.  Each
+    complete pair of ``coarse`` is scaled by that ratio at its σ,
+
+    .. math:: c_{\text{full}}(\alpha, \sigma) = c_{\text{coarse}}(\alpha, \sigma)\,
+              \frac{c_{\text{full}}(\alpha_{\text{ref}}, \sigma)}{c_{\text{coarse}}(\alpha_{\text{ref}}, \sigma)},
+
+    and the study costs ``mean(c_full) * n_pairs * n_levels * n_points`` (pairs not measured are
+    taken at the mean of those measured).  Costs are the tasks' own timings (one core each,
+    :func:`sweep_status`), so the result is in core-hours of the machine that ran the sweeps.
+
+    Parameters
+    ----------
+    full, coarse : path-like
+        The two stores (``coarse`` must hold ``reference_alpha`` at the σ it is scaled by).
+    n_pairs, n_levels, n_points : int
+        The study's size (default: the paper's, 81 x 170 x 10^4).
+
+    Returns
+    -------
+    core_hours : float
+    pairs : DataFrame
+        The complete pairs of ``coarse`` with a factor: ``alpha, sigma, ms_per_point``,
+        ``energy_factor`` and ``full_range_ms`` (cost per point over the full energy range).
+    """
+    ref = sweep_status(full)
+    ref = ref[(ref.alpha == reference_alpha) & (ref.levels_done == ref.levels)].set_index("sigma").ms_per_point
+    pairs = sweep_status(coarse)
+    pairs = pairs[pairs.levels_done == pairs.levels]
+    factor = (ref / pairs[pairs.alpha == reference_alpha].set_index("sigma").ms_per_point).dropna()
+    pairs = pairs.assign(energy_factor=pairs.sigma.map(factor)).dropna(subset=["energy_factor"])
+    pairs = pairs.assign(full_range_ms=pairs.ms_per_point * pairs.energy_factor).reset_index(drop=True)
+    if pairs.empty:
+        raise ValueError(f"no complete pair of {coarse} has a sigma whose alpha = {reference_alpha:g} pair is "
+                         f"complete in both {coarse} and {full}")
+    core_hours = float(pairs.full_range_ms.mean()) * n_pairs * n_levels * n_points / 1e3 / 3600
+    return core_hours, pairs[["alpha", "sigma", "ms_per_point", "energy_factor", "full_range_ms"]]
 
 
 def _chaotic(log_values, log_threshold):

@@ -292,6 +292,34 @@ def test_compare_stores_finds_what_changed(reference, tmp_path):
         S.compare_stores(reference, empty)
 
 
+def test_study_cost_scales_the_coarse_store_by_the_full_one(reference, tmp_path):
+    import shutil
+
+    def with_seconds(name, seconds):
+        """A copy of the reference store whose level timings are ``seconds[sigma]``."""
+        path = tmp_path / name
+        shutil.copytree(reference, path)
+        shutil.rmtree(path / "levels")
+        store = S.Store.open(path)
+        for lv in LEVELS:
+            store.summarize_level(lv, seconds=seconds[lv.sigma])
+        return path
+
+    n = SETTINGS.n_points
+    full = with_seconds("full", {1.0: 12.0, 8.0: 6.0})     # 1000 and 500 ms per point
+    coarse = with_seconds("coarse", {1.0: 3.0, 8.0: 1.2})  # 250 and 100 ms per point
+    hours, pairs = S.study_cost(full, coarse, n_pairs=81, n_levels=170, n_points=10_000)
+    p = pairs.set_index("sigma")
+    np.testing.assert_allclose(p.ms_per_point, [1e3 * 3.0 / n, 1e3 * 1.2 / n])
+    np.testing.assert_allclose(p.energy_factor, [4.0, 5.0])
+    np.testing.assert_allclose(p.full_range_ms, [1e3 * 12.0 / n, 1e3 * 6.0 / n])
+    assert hours == pytest.approx(p.full_range_ms.mean() * 81 * 170 * 10_000 / 1e3 / 3600)
+    # the cost is linear in the study's size
+    assert S.study_cost(full, coarse, n_pairs=1, n_levels=1, n_points=1)[0] == pytest.approx(hours / (81 * 170 * 1e4))
+    with pytest.raises(ValueError, match="no complete pair"):
+        S.study_cost(full, coarse, reference_alpha=2.0)
+
+
 def test_reading_a_store_while_a_sweep_merges_its_files(reference, tmp_path):
     """A file that vanishes between listing and reading (a running sweep merged it) is re-listed."""
     real = sorted((reference / "points").rglob("*.parquet"))
