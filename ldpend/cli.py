@@ -6,6 +6,8 @@
 ``ldpend poincare``    Poincaré section crossings of orbits started at given points.
 ``ldpend sweep``       chaotic fractions over a grid of (α, σ, H0), on Dask, into a resumable store.
 ``ldpend sali``        SALI classification of points of Σ(H0) (the classical check of the LD indicators).
+``ldpend plot``        Figure 5 (the maximum chaotic fraction over (α, σ)) or the fraction against energy
+                       per σ, drawn from a sweep store.
 
 Run ``ldpend COMMAND --help`` for the options of each.
 """
@@ -177,6 +179,27 @@ def _parser():
     sw.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
     sw.add_argument("--serial", action="store_true", help="run the tasks in this process, without Dask")
     sw.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
+
+    pl = sub.add_parser(
+        "plot", formatter_class=_Formatter, help="draw Figure 5 or the fraction-energy curves from a sweep store",
+        description="Draw a figure from the level summaries of a sweep store (ldpend sweep), using the "
+                    "(α, σ) pairs whose levels are all stored. 'map': the paper's Figure 5, the maximum "
+                    "chaotic fraction over the stored energies of each pair (by default over the levels whose "
+                    "histogram of the indicator has two peaks: a single-peaked level is decided whole by the "
+                    "single-peak rule). 'curves': the chaotic fraction against energy for one α and every "
+                    "stored σ (energy axis split at H4). The figure's table is printed, and written with --table.",
+        epilog="Examples:\n  ldpend plot map --store data/fig5_slice_n100 --out fig5.png --table fig5.csv\n"
+               "  ldpend plot curves --store data/alpha1_fast_n100 --alpha 1 --out curves.png",
+    )
+    pl.add_argument("figure", choices=["map", "curves"], help="which figure")
+    pl.add_argument("--store", type=Path, required=True, help="the store directory")
+    pl.add_argument("--out", type=Path, required=True, help="image file (PNG, PDF or SVG, by its suffix)")
+    pl.add_argument("--indicator", choices=["D", "R", "C", "S"], default="S", help="chaos indicator")
+    pl.add_argument("--alpha", type=_float("alpha"), default=1.0, help="length ratio of the curves")
+    pl.add_argument("--all-levels", action="store_true",
+                    help="map: take the maximum over every level, single-peaked ones included")
+    pl.add_argument("--table", type=Path, default=None, help="also write the figure's table to this CSV file")
+    pl.add_argument("--dpi", type=int, default=150, help="resolution of raster images")
     return parser
 
 
@@ -383,6 +406,45 @@ def _cmd_poincare(args):
     return 0
 
 
+def _cmd_plot(args):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from ldpend import figures
+    from ldpend import sweep as S
+
+    _validate.positive_int("dpi", args.dpi)
+    if args.out.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise ValueError(f"--out must end in .png, .pdf or .svg, got {str(args.out)!r}")
+    status = S.sweep_status(args.store)
+    done = status[status.levels_done == status.levels]
+    if done.empty:
+        raise ValueError(f"no (alpha, sigma) pair of {str(args.store)!r} has all its levels stored yet "
+                         f"(see ldpend sweep --store {args.store} --status)")
+    levels = S.read_levels(args.store).merge(done[["alpha", "sigma"]], on=["alpha", "sigma"])
+    print(f"{len(done)} of {len(status)} pairs of {args.store} complete ({len(levels)} levels); "
+          f"incomplete pairs are left out")
+    if args.figure == "map":
+        fig, table = figures.max_chaos_map(levels, indicator=args.indicator, two_peaked_only=not args.all_levels)
+        if table.empty:
+            raise ValueError(f"no level of the complete pairs has a two-peaked {args.indicator} histogram; "
+                             "use --all-levels")
+    else:
+        _validate.positive_scalar("alpha", args.alpha)
+        if not np.any(levels["alpha"] == args.alpha):
+            raise ValueError(f"no complete pair with alpha = {args.alpha:g} in {str(args.store)!r} "
+                             f"(complete: alpha in {sorted(done.alpha.unique().tolist())})")
+        fig, table = figures.fraction_curves_by_sigma(levels, alpha=args.alpha, indicator=args.indicator)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=args.dpi, bbox_inches="tight")
+    print(table.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+    if args.table is not None:
+        _atomic_write_csv(table, args.table)
+        print(f"wrote {args.table}")
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _cmd_sweep(args):
     from ldpend import sweep as S
 
@@ -435,7 +497,7 @@ def main(argv=None) -> int:
         parser.print_help()
         return 0
     handler = {"indicators": _cmd_indicators, "info": _cmd_info, "poincare": _cmd_poincare,
-               "sweep": _cmd_sweep, "sali": _cmd_sali}[args.command]
+               "sweep": _cmd_sweep, "sali": _cmd_sali, "plot": _cmd_plot}[args.command]
     try:
         return handler(args)
     except ValueError as exc:

@@ -27,6 +27,9 @@ def test_help(capsys):
             main([cmd, "--help"])
         out = capsys.readouterr().out
         assert "--alpha" in out and "--sigma" in out
+    with pytest.raises(SystemExit):
+        main(["plot", "--help"])
+    assert "Figure 5" in capsys.readouterr().out
     assert main([]) == 0
 
 
@@ -149,3 +152,41 @@ def test_indicators_fast_mode(tmp_path):
     rel = np.abs(f["LD"] / p["LD"] - 1)
     assert np.median(rel) < 1e-3 and rel.max() < 0.05  # same orbits; chaotic ones drift apart by ~1 %
     assert not np.array_equal(f["LD"], p["LD"])  # but computed another way
+
+
+def test_plot_draws_figures_from_a_store(tmp_path, capsys):
+    from ldpend import sweep as S
+
+    store = tmp_path / "store"
+    settings = S.SweepSettings(tau=60.0, n_points=12, chunk_size=6, profile="test")
+    S.run_sweep(store, S.make_grid([1.0], [1.0, 8.0], [5.0, 20.0]), settings, executor="serial", progress=False,
+                log=lambda m: None)
+    S.Store.open(store).record_grid(S.make_grid([2.0], [1.0], [5.0]))  # requested, never computed
+    levels = S.read_levels(store)
+    out = tmp_path / "fig" / "map.png"
+    argv = ["plot", "map", "--store", str(store), "--out", str(out), "--table", str(tmp_path / "map.csv")]
+    assert main([*argv, "--all-levels"]) == 0
+    assert "2 of 3 pairs" in capsys.readouterr().out and out.stat().st_size > 1000
+    table = pd.read_csv(tmp_path / "map.csv")
+    assert set(table.alpha) == {1.0}  # the incomplete pair is left out
+    np.testing.assert_allclose(table.set_index("sigma").max_fraction, levels.groupby("sigma").fraction_S.max())
+    # by default only two-peaked levels count (or a clear error if there is none)
+    two = levels[levels.modality_S == 2]
+    if two.empty:
+        assert main(argv) == 2 and "--all-levels" in capsys.readouterr().err
+    else:
+        assert main(argv) == 0
+        table = pd.read_csv(tmp_path / "map.csv")
+        np.testing.assert_allclose(table.set_index("sigma").max_fraction, two.groupby("sigma").fraction_S.max())
+    svg = tmp_path / "curves.svg"
+    assert main(["plot", "curves", "--store", str(store), "--out", str(svg), "--indicator", "D"]) == 0
+    assert "<svg" in svg.read_text()
+    # bad input: a clear error and nothing written
+    bad = tmp_path / "x.png"
+    assert main(["plot", "curves", "--store", str(store), "--alpha", "2", "--out", str(bad)]) == 2
+    assert "no complete pair with alpha = 2" in capsys.readouterr().err
+    assert main(["plot", "map", "--store", str(tmp_path / "none"), "--out", str(bad)]) == 2
+    assert "no sweep store" in capsys.readouterr().err
+    assert main(["plot", "map", "--store", str(store), "--out", str(tmp_path / "x.jpg")]) == 2
+    assert ".png, .pdf or .svg" in capsys.readouterr().err
+    assert not bad.exists() and not (tmp_path / "x.jpg").exists()
