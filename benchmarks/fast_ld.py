@@ -288,7 +288,6 @@ def part_cost():
     write("cost", lines)
 
 
-
 def part_scale():
     """Core-hours of the paper's study and of the book's sweeps, from the stored sweeps' own timings."""
     from ldpend import sweep
