@@ -416,12 +416,11 @@ def _cmd_plot(args):
     _validate.positive_int("dpi", args.dpi)
     if args.out.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise ValueError(f"--out must end in .png, .pdf or .svg, got {str(args.out)!r}")
-    status = S.sweep_status(args.store)
-    done = status[status.levels_done == status.levels]
+    levels, status = S.read_complete_levels(args.store)
+    done = levels[["alpha", "sigma"]].drop_duplicates()
     if done.empty:
         raise ValueError(f"no (alpha, sigma) pair of {str(args.store)!r} has all its levels stored yet "
                          f"(see ldpend sweep --store {args.store} --status)")
-    levels = S.read_levels(args.store).merge(done[["alpha", "sigma"]], on=["alpha", "sigma"])
     print(f"{len(done)} of {len(status)} pairs of {args.store} complete ({len(levels)} levels); "
           f"incomplete pairs are left out")
     if args.figure == "map":

@@ -63,7 +63,7 @@ from .threshold import classify
 
 __all__ = [
     "Level", "SweepSettings", "paper_energies", "paper_grid", "make_grid", "task_seed", "task_points",
-    "run_task", "Store", "run_sweep", "sweep_status", "study_cost", "read_points", "read_levels", "compare_stores",
+    "run_task", "Store", "run_sweep", "sweep_status", "read_complete_levels", "study_cost", "read_points", "read_levels", "compare_stores",
     "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET",
 ]
 
@@ -674,6 +674,18 @@ def sweep_status(path) -> pd.DataFrame:
             out.loc[i, "ms_per_point"] = 1e3 * np.nansum(sec) / part["n_points"][np.isfinite(sec)].sum()
             out.loc[i, "median_level_s"] = float(np.nanmedian(sec))
     return out
+
+
+def read_complete_levels(path):
+    """The level summaries of the (α, σ) pairs whose requested levels are all stored.
+
+    A figure drawn over a pair's energies (a maximum, a curve) is only meaningful once the pair is
+    complete; a running sweep leaves some pairs partial.  Returns ``(levels, status)``: the rows of
+    :func:`read_levels` for the complete pairs, and :func:`sweep_status` of the whole store.
+    """
+    status = sweep_status(path)
+    done = status[status.levels_done == status.levels]
+    return read_levels(path).merge(done[["alpha", "sigma"]], on=["alpha", "sigma"]), status
 
 
 def study_cost(full, coarse, *, n_pairs=len(PAPER_ALPHAS) * len(PAPER_SIGMAS), n_levels=170,
