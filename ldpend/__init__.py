@@ -19,6 +19,13 @@ sweep                     the module of grids, Dask execution and the resumable 
 """
 
 from importlib.metadata import PackageNotFoundError, version as _version
+from pathlib import Path as _Path
+
+from . import _numba_cache
+
+# Before any jitted function is defined: numba's disk cache is keyed on all of ldpend's sources,
+# so an edit of one module recompiles the kernels of the others that call it (ldpend._numba_cache).
+_numba_cache.register(str(_Path(__file__).parent))
 
 from .descriptors import LD_MODES, lagrangian_descriptor
 from .indicators import INDICATORS, chaos_indicators, indicators_from_ld

@@ -295,7 +295,7 @@ def careful(minv_t, data, xn, tx, tw, p, coef, ev, work):
     each piece is graded (:func:`_segment`) towards the nearest event beyond each of its ends
     (at distance ``w`` for a minimum at the end itself).  ``coef`` (size of ``data``), ``ev``
     (shape (2, m), m at least ``2 * (xn.size + 2 * N_MARGIN + 2)``) and ``work`` (shape
-    (2, n_jacobi)) are work arrays.
+    (5, m), m at least ``max(n_jacobi, 2 * N_MARGIN + 2)``) are work arrays.
     """
     nd = data.size
     n = xn.size
@@ -308,17 +308,48 @@ def careful(minv_t, data, xn, tx, tw, p, coef, ev, work):
     ne = 0
     n_pts = n + 2 + 2 * N_MARGIN
     hermite = nd == 2 * n
-    xa = -1.0 - ETA
-    fa = horner(coef, xa)
-    da = horner_d(coef, xa)
+    # P and P' at the scan points (rows 2, 3, 4 of ``work``): at the nodes from the data
+    # (Hermite), at the 2 (N_MARGIN + 1) margin points by Horner passes over all of them at once
+    # (the operations of horner and horner_d in the same order, so the values are the same bits).
+    sx = work[2]
+    sf = work[3]
+    sd = work[4]
+    nm = N_MARGIN + 1
+    for q in range(nm):
+        sx[q] = _scan_point(xn, q)
+        sx[nm + q] = _scan_point(xn, N_MARGIN + n + 1 + q)
+    for q in range(2 * nm):
+        sf[q] = coef[nd - 1]
+        sd[q] = (nd - 1) * coef[nd - 1]
+    for k in range(nd - 2, -1, -1):
+        c = coef[k]
+        for q in range(2 * nm):
+            sf[q] = sf[q] * sx[q] + c
+    for k in range(nd - 2, 0, -1):
+        c = k * coef[k]
+        for q in range(2 * nm):
+            sd[q] = sd[q] * sx[q] + c
+    xa = sx[0]
+    fa = sf[0]
+    da = sd[0]
     for q in range(1, n_pts):
-        xb = _scan_point(xn, q)
-        if N_MARGIN < q <= N_MARGIN + n:  # a node: P and (Hermite data) P' are given
-            fb = data[q - N_MARGIN - 1]
-            db = data[n + q - N_MARGIN - 1] if hermite else horner_d(coef, xb)
+        if q < nm:
+            xb = sx[q]
+            fb = sf[q]
+            db = sd[q]
+        elif q <= N_MARGIN + n:  # a node: P and (Hermite data) P' are given
+            xb = xn[q - nm]
+            if hermite:
+                fb = data[q - nm]
+                db = data[n + q - nm]
+            else:
+                fb = horner(coef, xb)
+                db = horner_d(coef, xb)
         else:
-            fb = horner(coef, xb)
-            db = horner_d(coef, xb)
+            r = q - n
+            xb = sx[r]
+            fb = sf[r]
+            db = sd[r]
         if fa == 0.0:
             ne = _add_event(ev, ne, xa, 0.0)
         elif fb != 0.0 and (fa > 0.0) != (fb > 0.0):
