@@ -15,7 +15,13 @@ cost
     ``solve_ivp(DOP853)`` (one trajectory per (sigma, H0), NumPy right-hand side with the LD as
     a fifth equation, times five), the paper's mode (numba DOP853), the fast mode, and the two
     floors: the bare 4-D flow without LD by heyoka (same integrator and tolerance as the fast
-    mode: the issue's floor) and by ldpend's DOP853.
+    mode: the issue's floor) and by ldpend's DOP853; and the fast mode without its quadrature
+    (``dense_only``: heyoka's dense output at the quadrature nodes), which splits the fast mode's
+    time into integration, dense output and quadrature.
+settings
+    The quadrature's resolution (panel width in Taylor steps, Gauss--Legendre nodes, Jacobi
+    nodes; ``ldpend.fast.quadrature``) against its cost per point and the LD error of the
+    regular orbits' centres (against ``ldpend.fast.reference_ld``), at tol 1e-8 and 1e-10.
 classification
     Ensembles of ``--n-class`` points at (alpha, sigma, H0) = (1, 1, 20) and (1, 8, 0): how often
     the fast and the paper's modes agree per indicator (each with its own histogram threshold),
@@ -26,7 +32,7 @@ scale
     own timings (``ldpend.sweep.study_cost``; no integration): the Figure 5 slice gives the cost
     over (alpha, sigma), the full alpha = 1 sweep the cost of the full energy range.
 
-Usage:  python benchmarks/fast_ld.py [--part accuracy|cost|classification|scale|all] [--n-class 500]
+Usage:  python benchmarks/fast_ld.py [--part accuracy|cost|settings|classification|scale|all] [--n-class 500]
 Results: benchmarks/results/fast_ld_<part>.txt (and fast_ld_classification.png).
 No wall-clock time is asserted anywhere: this script only prints.
 """
@@ -34,6 +40,7 @@ No wall-clock time is asserted anywhere: this script only prints.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import platform
 import time
@@ -241,6 +248,21 @@ def best_of(fn, repeat=3):
     return best
 
 
+@contextlib.contextmanager
+def without_quadrature():
+    """The fast mode with its quadrature kernel (``fast._panels``) replaced by a no-op.
+
+    What is left is the Taylor integration with heyoka's dense output at the quadrature nodes
+    (``propagate_grid``) and the Python around it: the fast mode's cost minus its quadrature.
+    """
+    saved = fast._panels
+    fast._panels = lambda *args: None
+    try:
+        yield
+    finally:
+        fast._panels = saved
+
+
 def part_cost():
     numba.set_num_threads(1)
     rtol = 1e-8
@@ -256,6 +278,8 @@ def part_cost():
         t_paper, _, st_paper, _ = best_of(lambda: _timed(integrate_ld, pend, states, "paper", rtol))
         t_fast, _, st_fast, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
         t_fast10, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", 1e-10))
+        with without_quadrature():
+            t_dense, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
         t_hy, steps_hy = best_of(lambda: heyoka_floor(pend, states, rtol))
         t_dop, nfev_dop = best_of(lambda: dop853_floor(pend, states, rtol))
         t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
@@ -263,7 +287,7 @@ def part_cost():
         rows.append({
             "sigma": sigma, "H0": energy, "points": npts,
             "scipy_ms": 1e3 * t_sp * per, "paper_ms": 1e3 * t_paper / npts, "fast_ms": 1e3 * t_fast / npts,
-            "fast_1e-10_ms": 1e3 * t_fast10 / npts,
+            "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
             "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
             "nfev_scipy": nfev_sp, "nfev_paper": st_paper[:, 1].mean(), "steps_fast": st_fast[:, 1].mean(),
@@ -274,8 +298,14 @@ def part_cost():
     lines.append("(times per point; nfev/steps per trajectory; SciPy: one trajectory timed once, times the "
                  "trajectories per point)\n")
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
-    tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms"]].mul(t.points, axis=0).sum()
+    tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms"]].mul(
+        t.points, axis=0).sum()
     n = t.points.sum()
+    lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
+                 f"per point, its dense output at the quadrature nodes and the Python around it "
+                 f"{(tot.dense_only_ms - tot.floor_heyoka_ms) / n:.3g} ms (dense_only = fast mode without its "
+                 f"quadrature: {tot.dense_only_ms / tot.floor_heyoka_ms:.2f}x the bare flow), the quadrature "
+                 f"{(tot.fast_ms - tot.dense_only_ms) / n:.3g} ms\n")
     lines.append(f"\nall {n} points: mean ms/point  scipy {tot.scipy_ms / n:.4g}, paper {tot.paper_ms / n:.4g}, "
                  f"fast {tot.fast_ms / n:.4g}, heyoka floor {tot.floor_heyoka_ms / n:.4g}, dop853 floor "
                  f"{tot.floor_dop853_ms / n:.4g}\n")
@@ -286,6 +316,41 @@ def part_cost():
                  f"paper/fast >= 3 ({'met' if tot.paper_ms / tot.fast_ms >= 3 else 'NOT met'}), "
                  f"fast/floor <= 1.5 ({'met' if tot.fast_ms / tot.floor_heyoka_ms <= 1.5 else 'NOT met'})\n")
     write("cost", lines)
+
+
+#: Quadrature resolutions compared by the settings part (the first is the default).
+SETTINGS = [{}, dict(panel_steps=6.0), dict(panel_steps=3.0, n_nodes=4), dict(panel_steps=6.0, n_nodes=8),
+            dict(panel_steps=8.0, n_nodes=8), dict(panel_steps=12.0, n_nodes=12), dict(n_jacobi=6)]
+
+
+def part_settings():
+    numba.set_num_threads(1)
+    label = sali_labels()
+    cases = []
+    for i in np.flatnonzero(label == "regular"):
+        alpha, sigma, energy, theta1, p1 = POINTS[i]
+        pend = L.DoublePendulum(alpha, sigma)
+        states = five_states(pend, energy, theta1, p1)
+        cases.append((pend, states, fast.reference_ld(pend, states[:1])[0]))
+    lines = [header("Quadrature settings: cost per point and LD error of regular orbits")]
+    lines.append(f"# {len(cases)} regular points (SALI); error: the centre's LD against ldpend.fast.reference_ld; "
+                 f"defaults panel_steps={fast.PANEL_STEPS:g}, n_nodes={fast.N_NODES}, n_jacobi={fast.N_JACOBI}\n")
+    rows = []
+    for tol in (1e-8, 1e-10):
+        for q in SETTINGS:
+            with fast.quadrature(**q):
+                t, err = 0.0, []
+                for pend, states, ref in cases:
+                    dt, ld, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", tol))
+                    t += dt
+                    err.append(abs(ld[0] / ref - 1))
+            err = np.array(err)
+            rows.append({"settings": ", ".join(f"{k}={v:g}" for k, v in q.items()) or "default", "tol": tol,
+                         "ms_per_point": 1e3 * t / len(cases), "max_error": err.max(), "median_error": np.median(err),
+                         "below_1e-8": f"{(err < 1e-8).sum()}/{len(err)}"})
+    t = pd.DataFrame(rows)
+    lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
+    write("settings", lines)
 
 
 def part_scale():
@@ -380,13 +445,16 @@ def write(part, lines):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["accuracy", "cost", "classification", "scale", "all"], default="all")
+    ap.add_argument("--part", choices=["accuracy", "cost", "settings", "classification", "scale", "all"],
+                    default="all")
     ap.add_argument("--n-class", type=int, default=500, help="points per ensemble of the classification part")
     args = ap.parse_args()
     if args.part in ("accuracy", "all"):
         part_accuracy()
     if args.part in ("cost", "all"):
         part_cost()
+    if args.part in ("settings", "all"):
+        part_settings()
     if args.part in ("classification", "all"):
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
         part_classification(args.n_class)
