@@ -339,12 +339,8 @@ def careful(minv_t, data, xn, tx, tw, p, coef, ev, work):
             db = sd[q]
         elif q <= N_MARGIN + n:  # a node: P and (Hermite data) P' are given
             xb = xn[q - nm]
-            if hermite:
-                fb = data[q - nm]
-                db = data[n + q - nm]
-            else:
-                fb = horner(coef, xb)
-                db = horner_d(coef, xb)
+            fb = data[q - nm]
+            db = data[n + q - nm] if hermite else horner_d(coef, xb)
         else:
             r = q - n
             xb = sx[r]
