@@ -13,9 +13,9 @@ stale cache is never loaded.
 
 The locators subclass numba's own (in-tree ``__pycache__``, ``NUMBA_CACHE_DIR``, user-wide),
 so the cache lives where numba would put it; only the stamp differs.  ``CacheImpl`` and the
-locator classes are numba internals (stable since 0.49, renamed without the leading underscore
-in 0.63); if they are missing, :func:`register` leaves numba's behaviour unchanged and returns
-False.
+locator classes are numba internals (older releases spell them with a leading underscore; both
+spellings are looked up); if they are missing, :func:`register` leaves numba's behaviour
+unchanged and returns False.
 """
 
 from __future__ import annotations
