@@ -157,19 +157,17 @@ def _rule(coef, tx, tw, k, a, b, p, work):
     """Rule ``k`` of :func:`rules` applied to |P|^p on [a, b] (Horner run across the nodes at once)."""
     half = 0.5 * (b - a)
     nq = tx.shape[1]
-    xs = work[0]
-    vals = work[1]
     top = coef[coef.size - 1]
     for m in range(nq):
-        xs[m] = a + half * (tx[k, m] + 1.0)
-        vals[m] = top
+        work[0, m] = a + half * (tx[k, m] + 1.0)
+        work[1, m] = top
     for d in range(coef.size - 2, -1, -1):
         c = coef[d]
         for m in range(nq):
-            vals[m] = vals[m] * xs[m] + c
+            work[1, m] = work[1, m] * work[0, m] + c
     s = 0.0
     for m in range(nq):
-        s += tw[k, m] * powp(vals[m], p)
+        s += tw[k, m] * powp(work[1, m], p)
     return half * s
 
 
@@ -308,44 +306,42 @@ def careful(minv_t, data, xn, tx, tw, p, coef, ev, work):
     ne = 0
     n_pts = n + 2 + 2 * N_MARGIN
     hermite = nd == 2 * n
-    # P and P' at the scan points (rows 2, 3, 4 of ``work``): at the nodes from the data
+    # P and P' at the scan points (rows 2, 3, 4 of ``work``: x, P, P'; rows indexed directly,
+    # which measured faster than taking row views): at the nodes from the data
     # (Hermite), at the 2 (N_MARGIN + 1) margin points by Horner passes over all of them at once
     # (the operations of horner and horner_d in the same order, so the values are the same bits).
-    sx = work[2]
-    sf = work[3]
-    sd = work[4]
     nm = N_MARGIN + 1
     for q in range(nm):
-        sx[q] = _scan_point(xn, q)
-        sx[nm + q] = _scan_point(xn, N_MARGIN + n + 1 + q)
+        work[2, q] = _scan_point(xn, q)
+        work[2, nm + q] = _scan_point(xn, N_MARGIN + n + 1 + q)
     for q in range(2 * nm):
-        sf[q] = coef[nd - 1]
-        sd[q] = (nd - 1) * coef[nd - 1]
+        work[3, q] = coef[nd - 1]
+        work[4, q] = (nd - 1) * coef[nd - 1]
     for k in range(nd - 2, -1, -1):
         c = coef[k]
         for q in range(2 * nm):
-            sf[q] = sf[q] * sx[q] + c
+            work[3, q] = work[3, q] * work[2, q] + c
     for k in range(nd - 2, 0, -1):
         c = k * coef[k]
         for q in range(2 * nm):
-            sd[q] = sd[q] * sx[q] + c
-    xa = sx[0]
-    fa = sf[0]
-    da = sd[0]
+            work[4, q] = work[4, q] * work[2, q] + c
+    xa = work[2, 0]
+    fa = work[3, 0]
+    da = work[4, 0]
     for q in range(1, n_pts):
         if q < nm:
-            xb = sx[q]
-            fb = sf[q]
-            db = sd[q]
+            xb = work[2, q]
+            fb = work[3, q]
+            db = work[4, q]
         elif q <= N_MARGIN + n:  # a node: P and (Hermite data) P' are given
             xb = xn[q - nm]
             fb = data[q - nm]
             db = data[n + q - nm] if hermite else horner_d(coef, xb)
         else:
             r = q - n
-            xb = sx[r]
-            fb = sf[r]
-            db = sd[r]
+            xb = work[2, r]
+            fb = work[3, r]
+            db = work[4, r]
         if fa == 0.0:
             ne = _add_event(ev, ne, xa, 0.0)
         elif fb != 0.0 and (fa > 0.0) != (fb > 0.0):

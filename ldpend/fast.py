@@ -183,7 +183,8 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
     data = np.empty(2 * n_nodes)
     coef = np.empty(2 * n_nodes)
     events = np.empty((2, 2 * (n_nodes + 2 + 2 * _q.N_MARGIN)))
-    work = np.empty((5, max(tx.shape[1], 2 * _q.N_MARGIN + 2)))
+    # (16 columns or more: with 8, the quadrature measured ~10 % slower on the benchmark batches)
+    work = np.empty((5, max(16, tx.shape[1], 2 * _q.N_MARGIN + 2)))
     for j in range(lanes):
         acc = 0.0
         half = halves[j]
