@@ -152,7 +152,7 @@ def _root(c, deriv, a, b, fa, fb):
     return x
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")  # inlined: measured 10 % faster
+@nb.njit(cache=True, inline="always", error_model="numpy")  # inlined into careful (see _segment)
 def _rule(coef, tx, tw, k, a, b, p, work):
     """Rule ``k`` of :func:`rules` applied to |P|^p on [a, b] (Horner run across the nodes at once)."""
     half = 0.5 * (b - a)
@@ -171,7 +171,9 @@ def _rule(coef, tx, tw, k, a, b, p, work):
     return half * s
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")  # inlined: measured 10 % faster
+# Inlined into careful, with _rule: the fast mode went from 47.4 to 43.8 ms per point in
+# `python benchmarks/fast_ld.py --part cost` (same LDs bit for bit).
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work):
     """Integral of |P|^p on [a, b].
 

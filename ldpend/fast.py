@@ -183,7 +183,8 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
     data = np.empty(2 * n_nodes)
     coef = np.empty(2 * n_nodes)
     events = np.empty((2, 2 * (n_nodes + 2 + 2 * _q.N_MARGIN)))
-    # (16 columns or more: with 8, the quadrature measured ~10 % slower on the benchmark batches)
+    # 16 columns or more: with 8 the quadrature kernel ran ~10 % slower on batches of the
+    # benchmark's points (a one-off measurement, recorded in issue 3's notes; cause not found)
     work = np.empty((5, max(16, tx.shape[1], 2 * _q.N_MARGIN + 2)))
     for j in range(lanes):
         acc = 0.0
