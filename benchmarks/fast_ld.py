@@ -263,6 +263,23 @@ def without_quadrature():
         fast._panels = saved
 
 
+@contextlib.contextmanager
+def heyoka_loop():
+    """The fast mode with heyoka's own ``propagate_grid`` in place of ``ldpend._heyoka_step``'s
+    numba loop around heyoka's compiled step (the same states bit for bit; the loop's gain)."""
+    import os
+
+    saved = os.environ.get("LDPEND_HEYOKA_LOOP")
+    os.environ["LDPEND_HEYOKA_LOOP"] = "1"
+    try:
+        yield
+    finally:
+        if saved is None:
+            del os.environ["LDPEND_HEYOKA_LOOP"]
+        else:
+            os.environ["LDPEND_HEYOKA_LOOP"] = saved
+
+
 def part_cost():
     numba.set_num_threads(1)
     rtol = 1e-8
@@ -280,6 +297,10 @@ def part_cost():
         t_fast10, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", 1e-10))
         with without_quadrature():
             t_dense, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
+        with heyoka_loop():
+            t_loop, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
+            with without_quadrature():
+                t_dense_loop, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
         t_hy, steps_hy = best_of(lambda: heyoka_floor(pend, states, rtol))
         t_dop, nfev_dop = best_of(lambda: dop853_floor(pend, states, rtol))
         t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
@@ -288,6 +309,7 @@ def part_cost():
             "sigma": sigma, "H0": energy, "points": npts,
             "scipy_ms": 1e3 * t_sp * per, "paper_ms": 1e3 * t_paper / npts, "fast_ms": 1e3 * t_fast / npts,
             "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
+            "fast_hyloop_ms": 1e3 * t_loop / npts, "dense_only_hyloop_ms": 1e3 * t_dense_loop / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
             "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
             "nfev_scipy": nfev_sp, "nfev_paper": st_paper[:, 1].mean(), "steps_fast": st_fast[:, 1].mean(),

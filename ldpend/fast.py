@@ -14,7 +14,9 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
 2. **The integrand is sampled exactly**: the time axis is cut into panels of ``PANEL_STEPS``
    mean Taylor steps (estimated on ``[0, 10]``), and heyoka's dense output (the Taylor
    polynomial of each step) gives the state at the ``N_NODES`` Gauss--Legendre nodes of every
-   panel; the vector field is evaluated there.
+   panel; the vector field is evaluated there.  The steps and the dense output are heyoka's own
+   compiled functions, called from a numba loop (:mod:`ldpend._heyoka_step`: bitwise heyoka's
+   ``propagate_grid``, without its per-point bookkeeping; heyoka's loop is the fallback).
 3. **The cusps are integrated, not stepped over**: :mod:`ldpend._quadrature` uses Gauss--Legendre
    where :math:`|f_i|^p` is analytic on the panel and, on panels where :math:`f_i` vanishes or
    nearly does, locates its zeros (and the minima where it nearly vanishes) on the interpolating
@@ -39,6 +41,7 @@ import threading
 import numba as nb
 import numpy as np
 
+from . import _heyoka_step as _hs
 from . import _quadrature as _q
 from .integrate import MAX_STEPS, NOT_FINITE, SUCCESS
 from .model import _energy_batch
@@ -228,6 +231,10 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
         ld[j] += acc
 
 
+#: ldpend._heyoka_step's lane status codes as ldpend.integrate's.
+_HS_STATUS = np.array([SUCCESS, MAX_STEPS, NOT_FINITE], dtype=np.int64)
+
+
 def _outcome_status(hy, res):
     out = np.empty(len(res), dtype=np.int64)
     for j, r in enumerate(res):
@@ -292,16 +299,33 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
     steps = np.zeros(BATCH, dtype=np.int64)
     ld = np.zeros(BATCH)
     final = np.full((6, BATCH), np.nan)
+    compiled = _hs.compiled_functions(ta)
+    if compiled is not None:
+        # heyoka's compiled step and dense output driven by a numba loop (ldpend._heyoka_step):
+        # bitwise the same states as ta.propagate_grid, without its per-point bookkeeping.
+        state = np.ascontiguousarray(y0)
+        pars = np.ascontiguousarray(ta.pars)
+        thi, tlo, last_h = np.zeros(BATCH), np.zeros(BATCH), np.zeros(BATCH)
+        tc = np.zeros((6, ta.order + 1, BATCH))
+        lane_status = np.zeros(BATCH, dtype=np.int64)
     for k0 in range(0, n_max, PANELS_PER_CHUNK):
         k1 = min(n_max, k0 + PANELS_PER_CHUNK)
         r0 = 1 + k0 * nn
         r1 = 1 + k1 * nn if k1 < n_max else rows.shape[0]
         # heyoka's grid starts at the current time of each lane (that row is dropped).
         grid = np.ascontiguousarray(rows[r0 - 1:r1])
-        _, out = ta.propagate_grid(grid, max_steps=max_steps)
-        res = ta.propagate_res
-        steps += [r[3] for r in res]
-        status = np.where(status == SUCCESS, _outcome_status(hy, res), status)
+        if compiled is not None:
+            if k0 == 0:  # one buffer for all chunks (the last one may be a row longer)
+                buffer = np.empty((min(rows.shape[0], PANELS_PER_CHUNK * nn + 2), 6, BATCH))
+            out = buffer[:grid.shape[0]]
+            _hs.propagate_grid(compiled[0], compiled[1], grid, state, pars, thi, tlo, last_h, tc, out,
+                               max_steps, lane_status, steps)
+            status = _HS_STATUS[lane_status]
+        else:
+            _, out = ta.propagate_grid(grid, max_steps=max_steps)
+            res = ta.propagate_res
+            steps += [r[3] for r in res]
+            status = np.where(status == SUCCESS, _outcome_status(hy, res), status)
         if np.all(status != SUCCESS):
             break
         out = np.ascontiguousarray(out[1:])

@@ -1,0 +1,367 @@
+r"""heyoka's own compiled Taylor step, driven from numba: the fast mode's dense output without Python.
+
+heyoka compiles, for each integrator, two LLVM functions:
+
+* ``step(state, pars, time, h, tc)``: one adaptive Taylor step of every SIMD lane (the jet, the
+  step size ``h[i]`` capped at its input value, the new state, and the Taylor coefficients
+  written to ``tc`` of shape (dim, order + 1, lanes));
+* ``d_out_f(out, tc, h)``: the Taylor polynomials of the last step evaluated at ``h[i]`` from its
+  start.
+
+heyoka.py calls them from C++ loops (``propagate_grid`` and the like), and charges some 330 ns per
+grid point per batch for the bookkeeping around them (measured in issue 3: the dense output at
+the fast mode's quadrature nodes cost 2.2 times the bare flow).  heyoka.py exposes each
+integrator's compiled object code (``llvm_state.object_code``).  Here that object code is loaded
+into an llvmlite MCJIT engine (llvmlite is numba's LLVM binding, already a dependency), the
+addresses of the two functions are looked up, and :func:`propagate_grid` (a numba kernel)
+re-implements heyoka's batch ``propagate_grid`` around them: the same steps, the same
+double-length time keeping (Knuth's two-sum and Dekker's fast two-sum), the same step limits at
+the grid's end, and the same dense-output times.  Its results are **bitwise those of
+heyoka's** ``propagate_grid`` (checked by :func:`compiled_functions` on every load, and by
+``tests/test_fast_ld.py``); only the bookkeeping is cheaper.
+
+It differs from heyoka's in one respect only, on failure: a lane whose state turns non-finite stops
+alone (heyoka stops the whole batch), so a lane's result never depends on the other lanes.
+
+If anything is missing (no object code, no symbol, a heyoka whose step has another signature: the
+self-check of :func:`compiled_functions` fails), :func:`compiled_functions` returns None and the fast
+mode calls heyoka's ``propagate_grid`` as before, with the same results.
+
+References: F. Biscani and D. Izzo, MNRAS 504 (2021) 2614 (heyoka); D. E. Knuth, TAOCP vol. 2,
+4.2.2 (two-sum); T. J. Dekker, Numer. Math. 18 (1971) 224 (fast two-sum).
+"""
+
+from __future__ import annotations
+
+import glob
+import math
+import os
+import threading
+
+import numba as nb
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+__all__ = ["compiled_functions", "propagate_grid", "OK", "STEP_LIMIT", "NOT_FINITE"]
+
+#: Lane status codes of :func:`propagate_grid` (sticky across calls).
+OK, STEP_LIMIT, NOT_FINITE = 0, 1, 2
+
+
+def _pointer_call(n_args):
+    """An intrinsic ``call(address, p1, ..., pn)`` calling ``void f(void *p1, ..., void *pn)``."""
+
+    def call(typingctx, address, *pointers):
+        sig = types.void(address, *pointers)
+
+        def codegen(context, builder, signature, args):
+            ptr = ir.IntType(8).as_pointer()
+            fnty = ir.FunctionType(ir.VoidType(), [ptr] * n_args)
+            f = builder.inttoptr(args[0], fnty.as_pointer())
+            builder.call(f, [builder.inttoptr(a, ptr) for a in args[1:]])
+            return context.get_dummy_value()
+
+        return sig, codegen
+
+    return call
+
+
+@intrinsic
+def _call5(typingctx, address, a, b, c, d, e):
+    return _pointer_call(5)(typingctx, address, a, b, c, d, e)
+
+
+@intrinsic
+def _call3(typingctx, address, a, b, c):
+    return _pointer_call(3)(typingctx, address, a, b, c)
+
+
+_lock = threading.Lock()
+_engines: dict = {}  # tol -> (engine, (step, d_out_f)) or None; engines must stay alive
+
+
+def _load(ta):
+    import heyoka as hy
+    import llvmlite.binding as llvm
+
+    try:
+        llvm.initialize_native_target()
+        llvm.initialize_native_asmprinter()
+    except RuntimeError:  # pragma: no cover - newer llvmlite initialises itself
+        pass
+    # heyoka's step calls SLEEF's vector pow (the step-size rule); the library is already loaded
+    # by heyoka, this makes its symbols visible to the engine's linker.
+    here = os.path.dirname(hy.__file__)
+    for pattern in (os.path.join(here, os.pardir, "heyoka.libs", "libsleef*"),
+                    os.path.join(here, os.pardir, os.pardir, os.pardir, "libsleef*")):
+        for lib in glob.glob(pattern):
+            llvm.load_library_permanently(lib)
+    machine = llvm.Target.from_default_triple().create_target_machine()
+    engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), machine)
+    engine.add_object_file(llvm.ObjectFileRef.from_data(bytes(ta.llvm_state.object_code)))
+    engine.finalize_object()
+    step = engine.get_function_address("step")
+    d_out = engine.get_function_address("d_out_f")
+    if not step or not d_out:
+        return None
+    return engine, (int(step), int(d_out))
+
+
+def _self_check(ta, functions):
+    """One step and one dense output of ``functions`` against heyoka's own, bit for bit."""
+    b = ta.batch_size
+    state = np.empty((6, b))
+    angles = np.linspace(0.3, 2.9, b)
+    state[0], state[1] = np.cos(angles), np.sin(angles)
+    state[2], state[3] = np.cos(-angles), np.sin(-angles)
+    state[4] = np.linspace(-1.0, 2.0, b)
+    state[5] = np.linspace(0.5, -0.7, b)
+    pars = np.empty((2, b))
+    pars[0] = 0.8
+    pars[1] = 2.5
+    saved = (np.array(ta.state), np.array(ta.pars), np.array(ta.time))
+    try:
+        ta.pars[:] = pars
+        ta.state[:] = state
+        ta.set_time(np.zeros(b))
+        ta.step(write_tc=True)
+        want_state, want_tc = np.array(ta.state), np.array(ta.tc)
+        want_h = np.array([r[1] for r in ta.step_res])
+        ta.update_d_output(0.5 * want_h)
+        want_out = np.array(ta.d_output)
+    finally:
+        ta.state[:], ta.pars[:] = saved[0], saved[1]
+        ta.set_time(saved[2])
+    got_tc = np.zeros((6, ta.order + 1, b))
+    got_h = np.full(2 * b, np.inf)
+    got_out = np.empty((6, b))
+    _check_kernel(functions[0], functions[1], state, pars, got_h, got_tc, np.zeros(b), 0.5 * want_h, got_out)
+    return (np.array_equal(state, want_state) and np.array_equal(got_tc, want_tc)
+            and np.array_equal(got_h[:b], want_h) and np.array_equal(got_out, want_out))
+
+
+@nb.njit(cache=True)
+def _check_kernel(step_f, d_out_f, state, pars, h, tc, time, dtime, out):
+    _call5(step_f, state.ctypes.data, pars.ctypes.data, time.ctypes.data, h.ctypes.data, tc.ctypes.data)
+    _call3(d_out_f, out.ctypes.data, tc.ctypes.data, dtime.ctypes.data)
+
+
+def compiled_functions(ta):
+    """Addresses ``(step, d_out_f)`` of heyoka's compiled functions for the integrator ``ta``, or None.
+
+    Loaded once per tolerance and process; None if loading fails or the self-check (one step and
+    one dense output, compared bit for bit with heyoka's ``step`` and ``update_d_output``) does not
+    pass.  The environment variable ``LDPEND_HEYOKA_LOOP=1`` disables them (heyoka's
+    ``propagate_grid`` is then used, with the same results).
+    """
+    if os.environ.get("LDPEND_HEYOKA_LOOP", "") not in ("", "0"):
+        return None
+    key = (float(ta.tol), int(ta.batch_size), int(ta.order))
+    with _lock:
+        if key not in _engines:
+            try:
+                loaded = _load(ta)
+                if loaded is not None and not _self_check(ta, loaded[1]):
+                    loaded = None
+            except Exception:  # noqa: BLE001 - any failure means: use heyoka's own loop
+                loaded = None
+            _engines[key] = loaded
+        loaded = _engines[key]
+    return None if loaded is None else loaded[1]
+
+
+# --- double-length time (heyoka's dfloat): value hi + lo, |lo| <= ulp(hi) / 2 -------------------
+
+@nb.njit(cache=True, inline="always")
+def _two_sum(a, b):
+    x = a + b
+    z = x - a
+    return x, (a - (x - z)) + (b - z)
+
+
+@nb.njit(cache=True, inline="always")
+def _fast_two_sum(a, b):
+    x = a + b
+    return x, (a - x) + b
+
+
+@nb.njit(cache=True, inline="always")
+def _dadd(ahi, alo, bhi, blo):
+    """(ahi + alo) + (bhi + blo) in double length (the NTL quad_float sum heyoka uses)."""
+    xh, yh = _two_sum(ahi, bhi)
+    xl, yl = _two_sum(alo, blo)
+    u, v = _fast_two_sum(xh, yh + xl)
+    return _fast_two_sum(u, v + yl)
+
+
+@nb.njit(cache=True, inline="always")
+def _dless(ah, al, bh, bl, or_equal):
+    return ah < bh or (ah == bh and (al <= bl if or_equal else al < bl))
+
+
+@nb.njit(cache=True, inline="always")
+def _step(step_f, state, pars, thi, tlo, last_h, tc, h, limit, ok):
+    """One step of every lane, lane i capped at ``limit[i]``; the step taken is left in ``h[i]``."""
+    b = thi.size
+    for i in range(b):
+        h[i] = limit[i]
+        h[b + i] = limit[i]
+    _call5(step_f, state.ctypes.data, pars.ctypes.data, thi.ctypes.data, h.ctypes.data, tc.ctypes.data)
+    for i in range(b):
+        thi[i], tlo[i] = _dadd(thi[i], tlo[i], h[i], 0.0)
+        last_h[i] = h[i]
+        finite = math.isfinite(thi[i]) and math.isfinite(tlo[i])
+        for v in range(state.shape[0]):
+            finite = finite and math.isfinite(state[v, i])
+        if not finite:
+            ok[i] = False
+
+
+@nb.njit(cache=True)
+def _fill_nan(out, g0, g1, lane):
+    for g in range(g0, g1):
+        for v in range(out.shape[1]):
+            out[g, v, lane] = np.nan
+
+
+@nb.njit(cache=True, inline="always")
+def _left(nxt, n):
+    """Whether some lane has grid points left."""
+    for i in range(nxt.size):
+        if nxt[i] < n:
+            return True
+    return False
+
+
+@nb.njit(cache=True, nogil=True)
+def propagate_grid(step_f, d_out_f, grid, state, pars, thi, tlo, last_h, tc, out, max_steps, status, steps):
+    """heyoka's batch ``propagate_grid`` (no events, no callback, no step-size cap) in numba.
+
+    ``grid`` (n, lanes): each lane's times, starting at its current time ``thi`` (+ ``tlo``).
+    ``state`` (dim, lanes), ``thi``, ``tlo``, ``last_h`` (lanes) and ``tc`` (dim, order + 1, lanes)
+    are the integrator's state, updated in place; ``out`` (at least n rows, dim, lanes) receives
+    the states at the grid times in its first n rows (NaN from a lane's failure on); ``steps`` is incremented by each lane's nonzero steps and
+    ``status`` set to :data:`STEP_LIMIT` or :data:`NOT_FINITE` for lanes that fail (a lane whose
+    status is not :data:`OK` on entry is skipped).  ``max_steps`` bounds the steps of this call.
+    """
+    n, lanes = grid.shape
+    dim = state.shape[0]
+    if out.shape[0] < n or out.shape[1] != dim or out.shape[2] != lanes or tc.shape[2] != lanes:
+        raise ValueError("propagate_grid: array shapes do not match the grid")
+    h = np.empty(2 * lanes)
+    limit = np.empty(lanes)
+    rem_hi = np.empty(lanes)
+    rem_lo = np.empty(lanes)
+    ok = status == OK
+    # As heyoka: first propagate_until(grid[0]) (writing the Taylor coefficients); after a previous
+    # call this is one step of length ~0 (the double-length time is not exactly the grid's value).
+    for i in range(lanes):
+        rem_hi[i], rem_lo[i] = _dadd(grid[0, i], 0.0, -thi[i], -tlo[i])
+    it = 0
+    while True:
+        for i in range(lanes):
+            limit[i] = rem_hi[i] if ok[i] else 0.0
+        _step(step_f, state, pars, thi, tlo, last_h, tc, h, limit, ok)
+        done = 0
+        for i in range(lanes):
+            if h[i] == rem_hi[i] or not ok[i]:
+                rem_hi[i] = 0.0
+                rem_lo[i] = 0.0
+                done += 1
+            else:
+                rem_hi[i], rem_lo[i] = _dadd(grid[0, i], 0.0, -thi[i], -tlo[i])
+        it += 1
+        if done == lanes:
+            break
+        if it == max_steps:
+            for i in range(lanes):
+                if ok[i] and rem_hi[i] != 0.0:
+                    status[i] = STEP_LIMIT
+                    ok[i] = False
+            break
+    nxt = np.empty(lanes, dtype=np.int64)  # each lane's next grid index
+    for i in range(lanes):
+        if not ok[i]:
+            if status[i] == OK:
+                status[i] = NOT_FINITE
+            _fill_nan(out, 0, n, i)
+            nxt[i] = n
+            continue
+        for v in range(dim):
+            out[0, v, i] = state[v, i]
+        nxt[i] = 1
+        rem_hi[i], rem_lo[i] = _dadd(grid[n - 1, i], 0.0, -thi[i], -tlo[i])
+    avail = np.empty(lanes, dtype=np.bool_)
+    d_time = np.zeros(lanes)
+    d_out = np.empty((dim, lanes))
+    s_h = np.empty(lanes)  # start of the last step (double length; heyoka: time - last_h)
+    s_l = np.empty(lanes)
+    t0h = np.empty(lanes)  # its span [t0, t1]
+    t0l = np.empty(lanes)
+    t1h = np.empty(lanes)
+    t1l = np.empty(lanes)
+    it = 0
+    while _left(nxt, n):
+        for i in range(lanes):
+            s_h[i], s_l[i] = _dadd(thi[i], tlo[i], -last_h[i], -0.0)
+            if _dless(s_h[i], s_l[i], thi[i], tlo[i], False):
+                t0h[i], t0l[i], t1h[i], t1l[i] = s_h[i], s_l[i], thi[i], tlo[i]
+            else:
+                t0h[i], t0l[i], t1h[i], t1l[i] = thi[i], tlo[i], s_h[i], s_l[i]
+            avail[i] = True
+        # Dense output at every grid time inside the last step (all remaining ones once a lane
+        # has reached the grid's end), all lanes at a time.
+        while True:
+            count = 0
+            for i in range(lanes):
+                g = nxt[i]
+                if avail[i] and g < n:
+                    x = grid[g, i]
+                    avail[i] = ((_dless(t0h[i], t0l[i], x, 0.0, True) and _dless(x, 0.0, t1h[i], t1l[i], True))
+                                or (rem_hi[i] == 0.0 and rem_lo[i] == 0.0))
+                    count += avail[i]
+                    d_time[i] = _dadd(x, 0.0, -s_h[i], -s_l[i])[0]
+                else:
+                    avail[i] = False
+            if count == 0:
+                break
+            _call3(d_out_f, d_out.ctypes.data, tc.ctypes.data, d_time.ctypes.data)
+            for i in range(lanes):
+                if avail[i]:
+                    g = nxt[i]
+                    for v in range(dim):
+                        out[g, v, i] = d_out[v, i]
+                    nxt[i] = g + 1
+            if not _left(nxt, n):
+                break
+        if not _left(nxt, n):
+            break
+        if it == max_steps:
+            for i in range(lanes):
+                if nxt[i] < n:
+                    status[i] = STEP_LIMIT
+                    ok[i] = False
+                    _fill_nan(out, nxt[i], n, i)
+                    nxt[i] = n
+            break
+        for i in range(lanes):
+            limit[i] = rem_hi[i] if ok[i] else 0.0
+        _step(step_f, state, pars, thi, tlo, last_h, tc, h, limit, ok)
+        for i in range(lanes):
+            if not ok[i]:
+                if status[i] == OK:
+                    status[i] = NOT_FINITE
+                _fill_nan(out, nxt[i], n, i)
+                nxt[i] = n
+                rem_hi[i] = 0.0
+                rem_lo[i] = 0.0
+                continue
+            steps[i] += h[i] != 0.0
+            if h[i] == rem_hi[i]:
+                rem_hi[i] = 0.0
+                rem_lo[i] = 0.0
+            else:
+                rem_hi[i], rem_lo[i] = _dadd(grid[n - 1, i], 0.0, -thi[i], -tlo[i])
+        it += 1
