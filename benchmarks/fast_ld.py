@@ -250,17 +250,20 @@ def best_of(fn, repeat=3):
 
 @contextlib.contextmanager
 def without_quadrature():
-    """The fast mode with its quadrature kernel (``fast._panels``) replaced by a no-op.
+    """The fast mode without its quadrature (``fast._SKIP_QUADRATURE``; on heyoka's loop, the
+    quadrature kernel ``fast._panels`` replaced by a no-op).
 
-    What is left is the Taylor integration with heyoka's dense output at the quadrature nodes
-    (``propagate_grid``) and the Python around it: the fast mode's cost minus its quadrature.
+    What is left is the Taylor integration with the dense output at the quadrature nodes and the
+    code around it: the fast mode's cost minus its quadrature.
     """
     saved = fast._panels
     fast._panels = lambda *args: None
+    fast._SKIP_QUADRATURE = True
     try:
         yield
     finally:
         fast._panels = saved
+        fast._SKIP_QUADRATURE = False
 
 
 @contextlib.contextmanager

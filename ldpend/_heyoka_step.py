@@ -236,29 +236,23 @@ def _left(nxt, n):
 
 
 @nb.njit(cache=True, nogil=True)
-def propagate_grid(step_f, d_out_f, grid, state, pars, thi, tlo, last_h, tc, out, max_steps, status, steps):
-    """heyoka's batch ``propagate_grid`` (no events, no callback, no step-size cap) in numba.
+def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps, status, steps):
+    """heyoka's batch ``propagate_until(t_end)`` (no events, no callback, no step-size cap) in numba.
 
-    ``grid`` (n, lanes): each lane's times, starting at its current time ``thi`` (+ ``tlo``).
-    ``state`` (dim, lanes), ``thi``, ``tlo``, ``last_h`` (lanes) and ``tc`` (dim, order + 1, lanes)
-    are the integrator's state, updated in place; ``out`` (at least n rows, dim, lanes) receives
-    the states at the grid times in its first n rows (NaN from a lane's failure on); ``steps`` is incremented by each lane's nonzero steps and
-    ``status`` set to :data:`STEP_LIMIT` or :data:`NOT_FINITE` for lanes that fail (a lane whose
-    status is not :data:`OK` on entry is skipped).  ``max_steps`` bounds the steps of this call.
+    ``t_end`` (lanes): each lane's final time.  ``state`` (dim, lanes), ``thi``, ``tlo``, ``last_h``
+    (lanes) and ``tc`` (dim, order + 1, lanes) are the integrator's state, updated in place (the
+    Taylor coefficients of the last step are left in ``tc``); ``steps`` is incremented by each
+    lane's nonzero steps; ``status`` is set to :data:`STEP_LIMIT` or :data:`NOT_FINITE` for lanes
+    that fail (a lane whose status is not :data:`OK` on entry takes no steps).  ``max_steps``
+    bounds the batch steps of this call.
     """
-    n, lanes = grid.shape
-    dim = state.shape[0]
-    if out.shape[0] < n or out.shape[1] != dim or out.shape[2] != lanes or tc.shape[2] != lanes:
-        raise ValueError("propagate_grid: array shapes do not match the grid")
+    lanes = thi.size
     h = np.empty(2 * lanes)
     limit = np.empty(lanes)
     rem_hi = np.empty(lanes)
-    rem_lo = np.empty(lanes)
     ok = status == OK
-    # As heyoka: first propagate_until(grid[0]) (writing the Taylor coefficients); after a previous
-    # call this is one step of length ~0 (the double-length time is not exactly the grid's value).
     for i in range(lanes):
-        rem_hi[i], rem_lo[i] = _dadd(grid[0, i], 0.0, -thi[i], -tlo[i])
+        rem_hi[i] = _dadd(t_end[i], 0.0, -thi[i], -tlo[i])[0]
     it = 0
     while True:
         for i in range(lanes):
@@ -266,12 +260,13 @@ def propagate_grid(step_f, d_out_f, grid, state, pars, thi, tlo, last_h, tc, out
         _step(step_f, state, pars, thi, tlo, last_h, tc, h, limit, ok)
         done = 0
         for i in range(lanes):
+            if ok[i]:
+                steps[i] += h[i] != 0.0
             if h[i] == rem_hi[i] or not ok[i]:
                 rem_hi[i] = 0.0
-                rem_lo[i] = 0.0
                 done += 1
             else:
-                rem_hi[i], rem_lo[i] = _dadd(grid[0, i], 0.0, -thi[i], -tlo[i])
+                rem_hi[i] = _dadd(t_end[i], 0.0, -thi[i], -tlo[i])[0]
         it += 1
         if done == lanes:
             break
@@ -281,6 +276,34 @@ def propagate_grid(step_f, d_out_f, grid, state, pars, thi, tlo, last_h, tc, out
                     status[i] = STEP_LIMIT
                     ok[i] = False
             break
+    for i in range(lanes):
+        if not ok[i] and status[i] == OK:
+            status[i] = NOT_FINITE
+
+
+@nb.njit(cache=True, nogil=True)
+def propagate_grid(step_f, d_out_f, grid, state, pars, thi, tlo, last_h, tc, out, max_steps, status, steps):
+    """heyoka's batch ``propagate_grid`` (no events, no callback, no step-size cap) in numba.
+
+    ``grid`` (n, lanes): each lane's times, starting at its current time ``thi`` (+ ``tlo``).
+    ``state``, ``thi``, ``tlo``, ``last_h``, ``tc``, ``status``, ``steps`` and ``max_steps`` as in
+    :func:`propagate_until`; ``out`` (at least n rows, dim, lanes) receives the states at the grid
+    times in its first n rows (NaN from a lane's failure on).
+    """
+    n, lanes = grid.shape
+    dim = state.shape[0]
+    if out.shape[0] < n or out.shape[1] != dim or out.shape[2] != lanes or tc.shape[2] != lanes:
+        raise ValueError("propagate_grid: array shapes do not match the grid")
+    h = np.empty(2 * lanes)
+    limit = np.empty(lanes)
+    rem_hi = np.empty(lanes)
+    rem_lo = np.empty(lanes)
+    # As heyoka: first propagate_until(grid[0]) (writing the Taylor coefficients; its steps are not
+    # counted).  After a previous call this is one step of length ~0: the double-length time is
+    # not exactly the grid's value.
+    propagate_until(step_f, grid[0], state, pars, thi, tlo, last_h, tc, max_steps, status,
+                    np.zeros(lanes, dtype=np.int64))
+    ok = status == OK
     nxt = np.empty(lanes, dtype=np.int64)  # each lane's next grid index
     for i in range(lanes):
         if not ok[i]:

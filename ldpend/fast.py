@@ -36,6 +36,7 @@ celestial mechanics, MNRAS 504 (2021) 2614.
 from __future__ import annotations
 
 import contextlib
+import math
 import threading
 
 import numba as nb
@@ -64,6 +65,8 @@ PILOT_TIME = 10.0
 KAPPA = 0.5
 #: Panels per call of the dense output (bounds the memory of one batch to a few MB).
 PANELS_PER_CHUNK = 2048
+#: Skip the quadrature (the LD comes out 0): only for benchmarks/fast_ld.py's split of the cost.
+_SKIP_QUADRATURE = False
 
 @contextlib.contextmanager
 def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
@@ -139,75 +142,82 @@ def _field(c1, s1, c2, s2, p1, p2, alpha, beta):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _node_derivatives(st, g0, n_nodes, j, alpha, beta, scale, dfv):
-    """d f_i / dx at the nodes of one panel (x = panel coordinate, dt/dx = ``scale``).
+def _node_fields(st, g0, n_nodes, alpha, beta, scales, fv, dfv):
+    """The vector field and its derivative along the flow at the nodes of one panel, all lanes.
 
-    The time derivative of the vector field along the flow, (J f)_i, from the chain rule on
-    the form of :func:`_field`: with D = beta - (alpha x)^2, x = cos(dth), s = sin(dth),
+    ``fv[i, m, j]``: f_i at node m of lane j (:func:`_field`); ``dfv[i, m, j]``: d f_i / dx there,
+    x the panel coordinate (dt/dx = ``scales[j]``), from the chain rule on the form of
+    :func:`_field`: with D = beta - (alpha x)^2, x = cos(dth), s = sin(dth),
     dth' = u - v, x' = -s dth', s' = x dth', D' = -2 alpha^2 x x',
     u' = (p1' - alpha (x' p2 + x p2') - u D') / D,  v' = (beta p2' - alpha (x' p1 + x p1') - v D') / D,
     k' = alpha (s' u v + s u' v + s u v'),  p1'' = -k' - (beta/alpha) cos(th1) u,  p2'' = k' - cos(th2) v.
-    (Checked against finite differences of the flow in the tests.)
+    (Checked against finite differences of the flow in the tests.)  The lanes are the inner loop,
+    the same arithmetic for each (so the same values as lane by lane).
     """
     ba = beta / alpha
     for m in range(n_nodes):
         g = g0 + m
-        c1 = st[g, 0, j]
-        s1 = st[g, 1, j]
-        c2 = st[g, 2, j]
-        s2 = st[g, 3, j]
-        p1 = st[g, 4, j]
-        p2 = st[g, 5, j]
-        x, s, ax, inv, u, v, k = _parts(c1, s1, c2, s2, p1, p2, alpha, beta)
-        q1 = -k - ba * s1
-        q2 = k - s2
-        w = u - v
-        xd = -s * w
-        sd = x * w
-        dd = -2.0 * alpha * ax * xd
-        ud = (q1 - alpha * (xd * p2 + x * q2) - u * dd) * inv
-        vd = (beta * q2 - alpha * (xd * p1 + x * q1) - v * dd) * inv
-        kd = alpha * (sd * u * v + s * ud * v + s * u * vd)
-        dfv[0, m] = ud * scale
-        dfv[1, m] = vd * scale
-        dfv[2, m] = (-kd - ba * c1 * u) * scale
-        dfv[3, m] = (kd - c2 * v) * scale
+        for j in range(st.shape[2]):
+            c1 = st[g, 0, j]
+            s1 = st[g, 1, j]
+            c2 = st[g, 2, j]
+            s2 = st[g, 3, j]
+            p1 = st[g, 4, j]
+            p2 = st[g, 5, j]
+            x, s, ax, inv, u, v, k = _parts(c1, s1, c2, s2, p1, p2, alpha, beta)
+            q1 = -k - ba * s1
+            q2 = k - s2
+            fv[0, m, j] = u
+            fv[1, m, j] = v
+            fv[2, m, j] = q1
+            fv[3, m, j] = q2
+            w = u - v
+            xd = -s * w
+            sd = x * w
+            dd = -2.0 * alpha * ax * xd
+            ud = (q1 - alpha * (xd * p2 + x * q2) - u * dd) * inv
+            vd = (beta * q2 - alpha * (xd * p1 + x * q1) - v * dd) * inv
+            kd = alpha * (sd * u * v + s * ud * v + s * u * vd)
+            scale = scales[j]
+            dfv[0, m, j] = ud * scale
+            dfv[1, m, j] = vd * scale
+            dfv[2, m, j] = (-kd - ba * c1 * u) * scale
+            dfv[3, m, j] = (kd - c2 * v) * scale
 
 
 @nb.njit(cache=True, nogil=True, error_model="numpy")
 def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld):
     """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of lane ``j``.
 
-    ``st`` has shape ((k1 - k0) * n_nodes, 6, B): the states at the nodes of those panels.
+    ``st`` has shape ((k1 - k0) * n_nodes, 6, B): the states at the nodes of those panels.  Each
+    lane's sum runs over its panels in order, then over the components (so its result does not
+    depend on the other lanes); the field is evaluated for all lanes of a panel at once.
     """
     lanes = ld.size
-    fv = np.empty((4, n_nodes))
-    dfv = np.empty((4, n_nodes))
+    fv = np.empty((4, n_nodes, lanes))
+    dfv = np.empty((4, n_nodes, lanes))
     data = np.empty(2 * n_nodes)
     coef = np.empty(2 * n_nodes)
     events = np.empty((2, 2 * (n_nodes + 2 + 2 * _q.N_MARGIN)))
     # 16 columns or more: with 8 the quadrature kernel ran ~10 % slower on batches of the
     # benchmark's points (a one-off measurement, recorded in issue 3's notes; cause not found)
     work = np.empty((5, max(16, tx.shape[1], 2 * _q.N_MARGIN + 2)))
-    for j in range(lanes):
-        acc = 0.0
-        half = halves[j]
-        for k in range(k0, min(k1, n_panels[j])):
-            g0 = (k - k0) * n_nodes
-            for m in range(n_nodes):
-                g = g0 + m
-                f = _field(st[g, 0, j], st[g, 1, j], st[g, 2, j], st[g, 3, j], st[g, 4, j], st[g, 5, j],
-                           alpha, beta)
-                for i in range(4):
-                    fv[i, m] = f[i]
-            have_derivatives = False
+    acc = np.zeros(lanes)
+    for k in range(k0, k1):
+        g0 = (k - k0) * n_nodes
+        _node_fields(st, g0, n_nodes, alpha, beta, halves, fv, dfv)
+        for j in range(lanes):
+            if k >= n_panels[j]:
+                continue
+            half = halves[j]
+            a_j = acc[j]
             for i in range(4):
                 lo = np.inf
                 hi = 0.0
                 pos = False
                 neg = False
                 for m in range(n_nodes):
-                    a = fv[i, m]
+                    a = fv[i, m, j]
                     if a > 0.0:
                         pos = True
                     elif a < 0.0:
@@ -216,19 +226,102 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
                     lo = min(lo, a)
                     hi = max(hi, a)
                 if (pos and neg) or lo < kappa * hi:
-                    if not have_derivatives:
-                        _node_derivatives(st, g0, n_nodes, j, alpha, beta, half, dfv)
-                        have_derivatives = True
                     for m in range(n_nodes):
-                        data[m] = fv[i, m]
-                        data[n_nodes + m] = dfv[i, m]
-                    acc += half * _q.careful(hinv, data, xn, tx, tw, p, coef, events, work)
+                        data[m] = fv[i, m, j]
+                        data[n_nodes + m] = dfv[i, m, j]
+                    a_j += half * _q.careful(hinv, data, xn, tx, tw, p, coef, events, work)
                 else:
                     sacc = 0.0
                     for m in range(n_nodes):
-                        sacc += wn[m] * _q.powp(fv[i, m], p)
-                    acc += half * sacc
-        ld[j] += acc
+                        sacc += wn[m] * _q.powp(fv[i, m, j], p)
+                    a_j += half * sacc
+            acc[j] = a_j
+    for j in range(lanes):
+        ld[j] += acc[j]
+
+
+@nb.njit(cache=True, nogil=True)
+def _grid_rows(rows, r_first, n_panels, widths, halves, xn, tau):
+    """Rows ``r_first, r_first + 1, ...`` of the lanes' time grids (see :func:`_batch`) into ``rows``.
+
+    Row 0 is 0; row R of lane j is node R - 1 of its panel grid while R < 1 + n_j * n_nodes, then
+    tau, then the nodes past tau (node q of lane j: panel q // n_nodes, node q % n_nodes, at
+    ``k w_j + (w_j / 2) (x_m + 1)``).
+    """
+    nn = xn.size
+    for r in range(rows.shape[0]):
+        big_r = r_first + r
+        for j in range(rows.shape[1]):
+            tau_row = 1 + n_panels[j] * nn
+            if big_r == 0:
+                rows[r, j] = 0.0
+                continue
+            if big_r == tau_row:
+                rows[r, j] = tau
+                continue
+            q = big_r - 1 if big_r < tau_row else big_r - 2
+            k = q // nn
+            rows[r, j] = k * widths[j] + halves[j] * (xn[q - k * nn] + 1.0)
+
+
+@nb.njit(cache=True, nogil=True)
+def _run_batch(step_f, d_out_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, panels_per_chunk,
+               max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, quadrature):
+    """:func:`_batch` for heyoka's compiled step (:mod:`ldpend._heyoka_step`): pilot, grids, steps,
+    dense output and quadrature in one kernel, with the same arithmetic in the same order as the
+    Python path around heyoka's own loop (so bitwise the same LD, state, status and steps).
+    ``quadrature=False`` skips the quadrature (for the benchmark's split of the cost)."""
+    dim, lanes = y0.shape
+    nn = xn.size
+    state = y0.copy()
+    thi = np.zeros(lanes)
+    tlo = np.zeros(lanes)
+    last_h = np.zeros(lanes)
+    tc = np.zeros((dim, order + 1, lanes))
+    status = np.zeros(lanes, dtype=np.int64)
+    pilot = np.zeros(lanes, dtype=np.int64)
+    _hs.propagate_until(step_f, np.full(lanes, t_pilot), state, pars, thi, tlo, last_h, tc, max_steps,
+                        status, pilot)
+    n_panels = np.empty(lanes, dtype=np.int64)
+    for j in range(lanes):
+        n = math.ceil(tau * max(1.0, float(pilot[j])) / (panel_steps * t_pilot) / quantum)
+        n_panels[j] = max(n, 1) * quantum
+    widths = tau / n_panels
+    halves = 0.5 * widths
+    n_max = n_panels.max()
+    n_rows = 1 + n_max * nn + 1
+    state[:] = y0
+    thi[:] = 0.0
+    tlo[:] = 0.0
+    last_h[:] = 0.0
+    status[:] = _hs.OK
+    steps = np.zeros(lanes, dtype=np.int64)
+    ld = np.zeros(lanes)
+    final = np.full((dim, lanes), np.nan)
+    size = min(n_rows, panels_per_chunk * nn + 2)
+    grid = np.empty((size, lanes))
+    out = np.empty((size, dim, lanes))
+    for k0 in range(0, n_max, panels_per_chunk):
+        k1 = min(n_max, k0 + panels_per_chunk)
+        r0 = 1 + k0 * nn
+        r1 = 1 + k1 * nn if k1 < n_max else n_rows
+        g = grid[:r1 - r0 + 1]
+        _grid_rows(g, r0 - 1, n_panels, widths, halves, xn, tau)
+        _hs.propagate_grid(step_f, d_out_f, g, state, pars, thi, tlo, last_h, tc, out, max_steps, status, steps)
+        failed = 0
+        for j in range(lanes):
+            failed += status[j] != _hs.OK
+        if failed == lanes:
+            break
+        if quadrature:
+            _panels(out[1:r1 - r0 + 1], k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, alpha, beta, kappa,
+                    ld)
+        for j in range(lanes):
+            tau_row = 1 + n_panels[j] * nn
+            if r0 <= tau_row < r1:
+                for v in range(dim):
+                    final[v, j] = out[tau_row - r0 + 1, v, j]
+    return ld, final, status, steps
 
 
 #: ldpend._heyoka_step's lane status codes as ldpend.integrate's.
@@ -269,6 +362,18 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
     y0[3] = np.sin(block[:, 1])
     y0[4] = block[:, 2]
     y0[5] = block[:, 3]
+    compiled = _hs.compiled_functions(ta)
+    if compiled is not None:
+        # heyoka's compiled step and dense output driven by numba (ldpend._heyoka_step), the whole
+        # batch in one kernel: bitwise the same as the loop below around ta.propagate_grid.
+        pars = np.empty((2, BATCH))
+        pars[0] = pend.alpha
+        pars[1] = pend.beta
+        ld, final, lane_status, steps = _run_batch(
+            compiled[0], compiled[1], y0, pars, ta.order, float(tau), min(tau, PILOT_TIME), PANEL_STEPS,
+            PANEL_QUANTUM, PANELS_PER_CHUNK, max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
+            not _SKIP_QUADRATURE)
+        return ld, final, _HS_STATUS[lane_status], steps
     ta.pars[0] = pend.alpha
     ta.pars[1] = pend.beta
     # Pilot: each lane's mean step length on [0, PILOT_TIME] sets its panel width.
@@ -299,33 +404,16 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
     steps = np.zeros(BATCH, dtype=np.int64)
     ld = np.zeros(BATCH)
     final = np.full((6, BATCH), np.nan)
-    compiled = _hs.compiled_functions(ta)
-    if compiled is not None:
-        # heyoka's compiled step and dense output driven by a numba loop (ldpend._heyoka_step):
-        # bitwise the same states as ta.propagate_grid, without its per-point bookkeeping.
-        state = np.ascontiguousarray(y0)
-        pars = np.ascontiguousarray(ta.pars)
-        thi, tlo, last_h = np.zeros(BATCH), np.zeros(BATCH), np.zeros(BATCH)
-        tc = np.zeros((6, ta.order + 1, BATCH))
-        lane_status = np.zeros(BATCH, dtype=np.int64)
     for k0 in range(0, n_max, PANELS_PER_CHUNK):
         k1 = min(n_max, k0 + PANELS_PER_CHUNK)
         r0 = 1 + k0 * nn
         r1 = 1 + k1 * nn if k1 < n_max else rows.shape[0]
         # heyoka's grid starts at the current time of each lane (that row is dropped).
         grid = np.ascontiguousarray(rows[r0 - 1:r1])
-        if compiled is not None:
-            if k0 == 0:  # one buffer for all chunks (the last one may be a row longer)
-                buffer = np.empty((min(rows.shape[0], PANELS_PER_CHUNK * nn + 2), 6, BATCH))
-            out = buffer[:grid.shape[0]]
-            _hs.propagate_grid(compiled[0], compiled[1], grid, state, pars, thi, tlo, last_h, tc, out,
-                               max_steps, lane_status, steps)
-            status = _HS_STATUS[lane_status]
-        else:
-            _, out = ta.propagate_grid(grid, max_steps=max_steps)
-            res = ta.propagate_res
-            steps += [r[3] for r in res]
-            status = np.where(status == SUCCESS, _outcome_status(hy, res), status)
+        _, out = ta.propagate_grid(grid, max_steps=max_steps)
+        res = ta.propagate_res
+        steps += [r[3] for r in res]
+        status = np.where(status == SUCCESS, _outcome_status(hy, res), status)
         if np.all(status != SUCCESS):
             break
         out = np.ascontiguousarray(out[1:])

@@ -69,9 +69,14 @@ def test_node_derivatives_match_finite_differences_of_the_flow():
             return np.array(fast._field(*(y + t * ydot), alpha, beta))
 
         fd = (8 * (field(h) - field(-h)) - (field(2 * h) - field(-2 * h))) / (12 * h)  # 4th-order central
-        d = np.zeros((4, 1))
-        fast._node_derivatives(y.reshape(1, 6, 1), 0, 1, 0, alpha, beta, 1.0, d)
-        np.testing.assert_allclose(d[:, 0], fd, rtol=1e-7, atol=1e-9 * np.abs(fd).max())
+        fv = np.zeros((4, 1, 2))
+        d = np.zeros((4, 1, 2))
+        two_lanes = np.repeat(y.reshape(1, 6, 1), 2, axis=2)
+        fast._node_fields(two_lanes, 0, 1, alpha, beta, np.array([1.0, 0.5]), fv, d)
+        np.testing.assert_array_equal(fv[:, 0, 0], f)
+        np.testing.assert_array_equal(fv[:, 0, 1], f)
+        np.testing.assert_allclose(d[:, 0, 0], fd, rtol=1e-7, atol=1e-9 * np.abs(fd).max())
+        np.testing.assert_array_equal(d[:, 0, 1], 0.5 * d[:, 0, 0])  # dt/dx = 0.5 on the second lane
 
 
 # ---------------------------------------------------------------- the cusp-aware quadrature
