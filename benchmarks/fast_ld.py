@@ -17,7 +17,9 @@ cost
     floors: the bare 4-D flow without LD by heyoka (same integrator and tolerance as the fast
     mode: the issue's floor) and by ldpend's DOP853; and the fast mode without its quadrature
     (``dense_only``: heyoka's dense output at the quadrature nodes), which splits the fast mode's
-    time into integration, dense output and quadrature.
+    time into integration, dense output and quadrature.  The ``_hyloop`` columns repeat the fast
+    mode and its ``dense_only`` with heyoka's own ``propagate_grid`` in place of
+    ``ldpend._heyoka_step``'s numba loop (``LDPEND_HEYOKA_LOOP=1``; the same results bit for bit).
 settings
     The quadrature's resolution (panel width in Taylor steps, Gauss--Legendre nodes, Jacobi
     nodes; ``ldpend.fast.quadrature``) against its cost per point and the LD error of the
