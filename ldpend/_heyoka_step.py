@@ -36,6 +36,7 @@ from __future__ import annotations
 import glob
 import math
 import os
+import re
 import threading
 
 import numba as nb
@@ -98,6 +99,11 @@ def _load(ta):
                     os.path.join(here, os.pardir, os.pardir, os.pardir, "libsleef*")):
         for lib in glob.glob(pattern):
             llvm.load_library_permanently(lib)
+    # Every external function the code calls must resolve before it is linked: an unresolved
+    # symbol is a fatal error inside LLVM (the process would abort), not an exception.
+    for name in re.findall(r"^declare [^@]*@([\w.$]+)\(", ta.llvm_state.ir, flags=re.M):
+        if not name.startswith("llvm.") and not llvm.address_of_symbol(name):
+            return None
     machine = llvm.Target.from_default_triple().create_target_machine()
     engine = llvm.create_mcjit_compiler(llvm.parse_assembly(""), machine)
     engine.add_object_file(llvm.ObjectFileRef.from_data(bytes(ta.llvm_state.object_code)))

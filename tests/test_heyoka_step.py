@@ -134,3 +134,12 @@ def test_bad_shapes_are_refused():
                           z.copy(), z.copy(), np.zeros((6, ta.order + 1, fast.BATCH)),
                           np.empty((4, 6, fast.BATCH)), 10, np.zeros(fast.BATCH, np.int64),
                           np.zeros(fast.BATCH, np.int64))
+
+
+def test_an_unresolvable_symbol_means_no_compiled_step(monkeypatch):
+    """If a function that heyoka's code calls (SLEEF's pow) cannot be found, nothing is linked (LLVM
+    would abort the process) and the fast mode falls back to heyoka's loop."""
+    import llvmlite.binding as llvm
+
+    monkeypatch.setattr(llvm, "address_of_symbol", lambda name: None)
+    assert hs._load(_integrator()) is None
