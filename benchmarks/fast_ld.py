@@ -242,11 +242,20 @@ def five_states(pend, energy, theta1, p1):
 
 
 def best_of(fn, repeat=3):
-    best = None
+    return interleaved_best([fn], repeat)[0]
+
+
+def interleaved_best(fns, repeat=3):
+    """Each ``fn()`` (returning ``(seconds, ...)``) run ``repeat`` times, the calls interleaved
+    (a, b, a, b, ...), and the fastest result of each: a slow spell of the machine then hits the
+    timings it is compared with alike instead of one of them (the paper's mode once measured 50 %
+    slower than in the runs before and after, in a run where its three repeats came together)."""
+    best = [None] * len(fns)
     for _ in range(repeat):
-        out = fn()
-        if best is None or out[0] < best[0]:
-            best = out
+        for i, fn in enumerate(fns):
+            out = fn()
+            if best[i] is None or out[0] < best[i][0]:
+                best[i] = out
     return best
 
 
@@ -297,17 +306,22 @@ def part_cost():
         pend = L.DoublePendulum(alpha, sigma)
         states = np.concatenate([five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)])
         npts = len(g)
-        t_paper, _, st_paper, _ = best_of(lambda: _timed(integrate_ld, pend, states, "paper", rtol))
-        t_fast, _, st_fast, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
-        t_fast10, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", 1e-10))
-        with without_quadrature():
-            t_dense, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
-        with heyoka_loop():
-            t_loop, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
-            with without_quadrature():
-                t_dense_loop, _, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", rtol))
-        t_hy, steps_hy = best_of(lambda: heyoka_floor(pend, states, rtol))
-        t_dop, nfev_dop = best_of(lambda: dop853_floor(pend, states, rtol))
+        def fast_variant(rtol_, dense_only=False, hyloop=False):
+            def run():
+                with contextlib.ExitStack() as stack:
+                    if dense_only:
+                        stack.enter_context(without_quadrature())
+                    if hyloop:
+                        stack.enter_context(heyoka_loop())
+                    return _timed(integrate_ld, pend, states, "fast", rtol_)
+            return run
+
+        (t_paper, _, st_paper, _), (t_fast, _, st_fast, _), (t_hy, steps_hy) = interleaved_best([
+            lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
+            lambda: heyoka_floor(pend, states, rtol)])
+        (t_fast10, *_), (t_dense, *_), (t_loop, *_), (t_dense_loop, *_), (t_dop, nfev_dop) = interleaved_best([
+            fast_variant(1e-10), fast_variant(rtol, dense_only=True), fast_variant(rtol, hyloop=True),
+            fast_variant(rtol, dense_only=True, hyloop=True), lambda: dop853_floor(pend, states, rtol)])
         t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
         per = states.shape[0] / npts  # trajectories per point (5 unless a neighbour left the shell)
         rows.append({
