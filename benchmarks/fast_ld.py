@@ -31,8 +31,11 @@ classification
 
 scale
     The core-hours of the paper's full study and of the book's sweeps, from the stored sweeps'
-    own timings (``ldpend.sweep.study_cost``; no integration): the Figure 5 slice gives the cost
-    over (alpha, sigma), the full alpha = 1 sweep the cost of the full energy range.
+    own timings (``ldpend.sweep.study_cost``): the Figure 5 slice gives the cost over (alpha,
+    sigma), the full alpha = 1 sweep the cost of the full energy range.  Then three stored levels,
+    at the quartiles of the study's cost, are recomputed with today's code (about half a minute on
+    the two cores): the ratio of today's timings to the stored ones, and whether the points come out
+    bitwise the same.
 
 Usage:  python benchmarks/fast_ld.py [--part accuracy|cost|settings|classification|scale|all] [--n-class 500]
 Results: benchmarks/results/fast_ld_<part>.txt (and fast_ld_classification.png).
@@ -394,8 +397,56 @@ def part_settings():
     write("settings", lines)
 
 
+#: (alpha, sigma) at the quartiles of the study's cost (cumulative share of the cost-weighted pairs
+#: of ``sweep.study_cost``: 0.25, 0.51, 0.76).
+SCALE_SAMPLE = [(1.0, 0.25), (0.125, 0.5), (0.125, 0.25)]
+
+
+def todays_cost_factor(coarse):
+    """Today's cost / the stored cost, on the median-cost level of each pair of ``SCALE_SAMPLE``.
+
+    The levels are recomputed together in a temporary store with the stored sweep's settings (same
+    seeds, so the same points) on a local Dask cluster with one worker per core, as the stored
+    sweeps ran (a task's timing depends on whether the other core is busy), and their points are
+    compared with the stored ones.
+    """
+    import json
+    import tempfile
+
+    from ldpend import sweep
+
+    settings = sweep.SweepSettings(**json.loads((Path(coarse) / "manifest.json").read_text())["settings"])
+    stored_levels = sweep.read_levels(coarse)
+    stored_points = sweep.read_points(coarse)
+    levels = []
+    for alpha, sigma in SCALE_SAMPLE:
+        lv = stored_levels[(stored_levels.alpha == alpha) & (stored_levels.sigma == sigma)].sort_values("seconds")
+        levels.append(sweep.Level(alpha, sigma, float(lv.iloc[len(lv) // 2].energy)))
+    with tempfile.TemporaryDirectory() as tmp:
+        sweep.run_sweep(Path(tmp) / "s", levels, settings, progress=False, log=lambda m: None)
+        now = sweep.read_levels(Path(tmp) / "s")
+        points = sweep.read_points(Path(tmp) / "s")
+    rows = []
+    key = ["chunk", "index"]
+    cols = ["theta1", "p1", "LD", "D", "R", "C", "S", "nfev"]
+    for level in levels:
+        def pick(df):
+            return df[(df.alpha == level.alpha) & (df.sigma == level.sigma) & (df.energy == level.energy)]
+
+        a = pick(points).sort_values(key).reset_index(drop=True)
+        b = pick(stored_points).sort_values(key).reset_index(drop=True)
+        bitwise = len(a) == len(b) and all(np.array_equal(a[c].to_numpy(), b[c].to_numpy(), equal_nan=True) for c in cols)
+        stored_s = float(pick(stored_levels).seconds.iloc[0])
+        today_s = float(pick(now).seconds.iloc[0])
+        rows.append({"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "points": len(a),
+                     "stored_s": stored_s, "today_s": today_s, "today/stored": today_s / stored_s, "bitwise": bitwise})
+    sample = pd.DataFrame(rows)
+    return sample.today_s.sum() / sample.stored_s.sum(), sample
+
+
 def part_scale():
-    """Core-hours of the paper's study and of the book's sweeps, from the stored sweeps' own timings."""
+    """Core-hours of the paper's study and of the book's sweeps, from the stored sweeps' own timings,
+    and the factor by which today's code changes them (:func:`todays_cost_factor`)."""
     from ldpend import sweep
 
     data = Path(__file__).resolve().parent.parent / "data"
@@ -416,6 +467,15 @@ def part_scale():
                  f"point = {paper_ms / fast_ms:.2f}x (timings of runs that shared the 2 cores are upper bounds)\n")
     lines.append(f"paper's full study (81 pairs x 170 levels x 1e4 points): fast mode {hours:,.0f}, paper mode about "
                  f"{hours * paper_ms / fast_ms:,.0f} core-hours\n")
+    factor, sample = todays_cost_factor(data / "fig5_slice_n100")
+    lines.append("\nthe stored timings against today's code: one level (the pair's median-cost level) of three pairs "
+                 "of the Figure 5 slice, at the quartiles of the study's cost (weighted by it), recomputed "
+                 "now with the store's settings (ldpend.sweep.run_sweep, a local cluster of one worker per core; "
+                 "timings are the tasks' own, one core each):\n")
+    lines.append(sample.to_string(index=False, float_format=lambda x: f"{x:.4g}") + "\n")
+    lines.append(f"today / stored: {factor:.2f}, so the fast-mode study is about {hours * factor:,.0f} core-hours with "
+                 f"today's code (the points recomputed are bitwise the stored ones: "
+                 f"{'yes' if sample.bitwise.all() else 'NO'})\n")
     for name in ("alpha1_fast_n100", "alpha1_sigma8_n200", "fig5_slice_n100"):
         st = sweep.sweep_status(data / name)
         lines.append(f"book sweep data/{name}: {st.core_hours.sum():.2f} core-hours "

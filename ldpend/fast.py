@@ -266,11 +266,11 @@ def _grid_rows(rows, r_first, n_panels, widths, halves, xn, tau):
 
 @nb.njit(cache=True, nogil=True)
 def _run_batch(step_f, d_out_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, panels_per_chunk,
-               max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, quadrature):
+               max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature):
     """:func:`_batch` for heyoka's compiled step (:mod:`ldpend._heyoka_step`): pilot, grids, steps,
     dense output and quadrature in one kernel, with the same arithmetic in the same order as the
     Python path around heyoka's own loop (so bitwise the same LD, state, status and steps).
-    ``quadrature=False`` skips the quadrature (for the benchmark's split of the cost)."""
+    ``with_quadrature=False`` skips the quadrature (for the benchmark's split of the cost)."""
     dim, lanes = y0.shape
     nn = xn.size
     state = y0.copy()
@@ -313,7 +313,7 @@ def _run_batch(step_f, d_out_f, y0, pars, order, tau, t_pilot, panel_steps, quan
             failed += status[j] != _hs.OK
         if failed == lanes:
             break
-        if quadrature:
+        if with_quadrature:
             _panels(out[1:r1 - r0 + 1], k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, alpha, beta, kappa,
                     ld)
         for j in range(lanes):
