@@ -346,7 +346,7 @@ def part_cost():
         t.points, axis=0).sum()
     n = t.points.sum()
     lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
-                 f"per point, its dense output at the quadrature nodes and the Python around it "
+                 f"per point, its dense output at the quadrature nodes and the code around it "
                  f"{(tot.dense_only_ms - tot.floor_heyoka_ms) / n:.3g} ms (dense_only = fast mode without its "
                  f"quadrature: {tot.dense_only_ms / tot.floor_heyoka_ms:.2f}x the bare flow), the quadrature "
                  f"{(tot.fast_ms - tot.dense_only_ms) / n:.3g} ms\n")
