@@ -309,12 +309,10 @@ def propagate_grid(step_f, d_out_f, grid, state, pars, thi, tlo, last_h, tc, out
     # not exactly the grid's value.
     propagate_until(step_f, grid[0], state, pars, thi, tlo, last_h, tc, max_steps, status,
                     np.zeros(lanes, dtype=np.int64))
-    ok = status == OK
+    ok = status == OK  # propagate_until flagged the lanes that failed
     nxt = np.empty(lanes, dtype=np.int64)  # each lane's next grid index
     for i in range(lanes):
         if not ok[i]:
-            if status[i] == OK:
-                status[i] = NOT_FINITE
             _fill_nan(out, 0, n, i)
             nxt[i] = n
             continue
