@@ -264,37 +264,25 @@ def interleaved_best(fns, repeat=3):
 
 @contextlib.contextmanager
 def without_quadrature():
-    """The fast mode without its quadrature (``fast._SKIP_QUADRATURE``; on heyoka's loop, the
-    quadrature kernel ``fast._panels`` replaced by a no-op).
+    """The fast mode without its quadrature (``fast._SKIP_QUADRATURE``, on either loop).
 
     What is left is the Taylor integration with the dense output at the quadrature nodes and the
     code around it: the fast mode's cost minus its quadrature.
     """
-    saved = fast._panels
-    fast._panels = lambda *args: None
     fast._SKIP_QUADRATURE = True
     try:
         yield
     finally:
-        fast._panels = saved
         fast._SKIP_QUADRATURE = False
 
 
-@contextlib.contextmanager
 def heyoka_loop():
     """The fast mode with heyoka's own ``propagate_grid`` in place of ``ldpend._heyoka_step``'s
     numba loop around heyoka's compiled step (the same states bit for bit; the loop's gain)."""
     import os
+    from unittest import mock
 
-    saved = os.environ.get("LDPEND_HEYOKA_LOOP")
-    os.environ["LDPEND_HEYOKA_LOOP"] = "1"
-    try:
-        yield
-    finally:
-        if saved is None:
-            del os.environ["LDPEND_HEYOKA_LOOP"]
-        else:
-            os.environ["LDPEND_HEYOKA_LOOP"] = saved
+    return mock.patch.dict(os.environ, {"LDPEND_HEYOKA_LOOP": "1"})
 
 
 def part_cost():

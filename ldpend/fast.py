@@ -240,6 +240,18 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
         ld[j] += acc[j]
 
 
+@nb.njit(cache=True)
+def _panel_grid(pilot_steps, tau, t_pilot, panel_steps, quantum):
+    """Each lane's panel count (``panel_steps`` mean Taylor steps of its pilot per panel, rounded up
+    to a multiple of ``quantum``), panel width and half-width."""
+    n_panels = np.empty(pilot_steps.size, dtype=np.int64)
+    for j in range(pilot_steps.size):
+        n = math.ceil(tau * max(1.0, float(pilot_steps[j])) / (panel_steps * t_pilot) / quantum)
+        n_panels[j] = max(n, 1) * quantum
+    widths = tau / n_panels
+    return n_panels, widths, 0.5 * widths
+
+
 @nb.njit(cache=True, nogil=True)
 def _grid_rows(rows, r_first, n_panels, widths, halves, xn, tau):
     """Rows ``r_first, r_first + 1, ...`` of the lanes' time grids (see :func:`_batch`) into ``rows``.
@@ -282,12 +294,7 @@ def _run_batch(step_f, d_out_f, y0, pars, order, tau, t_pilot, panel_steps, quan
     pilot = np.zeros(lanes, dtype=np.int64)
     _hs.propagate_until(step_f, np.full(lanes, t_pilot), state, pars, thi, tlo, last_h, tc, max_steps,
                         status, pilot)
-    n_panels = np.empty(lanes, dtype=np.int64)
-    for j in range(lanes):
-        n = math.ceil(tau * max(1.0, float(pilot[j])) / (panel_steps * t_pilot) / quantum)
-        n_panels[j] = max(n, 1) * quantum
-    widths = tau / n_panels
-    halves = 0.5 * widths
+    n_panels, widths, halves = _panel_grid(pilot, tau, t_pilot, panel_steps, quantum)
     n_max = n_panels.max()
     n_rows = 1 + n_max * nn + 1
     state[:] = y0
@@ -381,23 +388,13 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
     ta.set_time(np.zeros(BATCH))
     ta.state[:] = y0
     ta.propagate_until(t_pilot, max_steps=max_steps)
-    pilot_steps = np.array([max(1, r[3]) for r in ta.propagate_res], dtype=np.float64)
-    n_panels = np.ceil(tau * pilot_steps / (PANEL_STEPS * t_pilot) / PANEL_QUANTUM).astype(np.int64)
-    n_panels = np.maximum(n_panels, 1) * PANEL_QUANTUM
-    widths = tau / n_panels
-    halves = 0.5 * widths
+    pilot_steps = np.array([r[3] for r in ta.propagate_res], dtype=np.int64)
+    n_panels, widths, halves = _panel_grid(pilot_steps, float(tau), float(t_pilot), PANEL_STEPS, PANEL_QUANTUM)
     n_max = int(n_panels.max())
     # Row layout of lane j: [0], the nodes of panels 0..n_j-1, tau, then nodes past tau up to n_max.
-    k = np.arange(n_max)[:, None, None]
-    nodes = (k * widths[None, None, :] + halves[None, None, :] * (xn[None, :, None] + 1.0)).reshape(-1, BATCH)
     rows = np.empty((1 + n_max * nn + 1, BATCH))
-    rows[0] = 0.0
+    _grid_rows(rows, 0, n_panels, widths, halves, xn, float(tau))
     tau_row = 1 + n_panels * nn
-    for lane in range(BATCH):
-        r = tau_row[lane]
-        rows[1:r, lane] = nodes[:r - 1, lane]
-        rows[r, lane] = tau
-        rows[r + 1:, lane] = nodes[r - 1:, lane]
     ta.set_time(np.zeros(BATCH))
     ta.state[:] = y0
     status = np.zeros(BATCH, dtype=np.int64)
@@ -417,7 +414,8 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
         if np.all(status != SUCCESS):
             break
         out = np.ascontiguousarray(out[1:])
-        _panels(out, k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA, ld)
+        if not _SKIP_QUADRATURE:
+            _panels(out, k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA, ld)
         for lane in range(BATCH):
             if r0 <= tau_row[lane] < r1:
                 final[:, lane] = out[tau_row[lane] - r0, :, lane]
