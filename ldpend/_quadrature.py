@@ -110,46 +110,109 @@ def horner_d2(c, x):
     return r
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _root(c, deriv, a, b, fa, fb):
-    """A zero of P (or of P' if ``deriv``) in [a, b], fa and fb of opposite signs.
+# Rows of the task arrays of :func:`careful_batch` (``fw``: floats, ``iw``: integers).
+_TA, _TB, _TFA, _TFB, _TX, _TFX, _TDX, _TOUT, _MFA, _MFB, _MXA, _MXB = range(12)
+_TC, _TKIND, _TACT, _MTASK = range(4)
+#: Task kinds: a zero of P, a zero of P' (a minimum of |P|), an event already known (a zero at a scan point).
+_ZERO, _DZERO, _KNOWN = 0, 1, 2
 
-    Newton's method safeguarded by bisection (the bracket shrinks at every iteration); stops
-    when a Newton step inside the bracket is below 1e-14, or the bracket is (panel coordinates).
+
+@nb.njit(cache=True, inline="always")
+def _task(fw, iw, t, c, kind, a, b, fa, fb):
+    """Task ``t`` of :func:`_refine`: a zero of kind ``kind`` of interpolant ``c`` in [a, b]."""
+    iw[_TC, t] = c
+    iw[_TKIND, t] = kind
+    fw[_TA, t] = a
+    fw[_TB, t] = b
+    fw[_TFA, t] = fa
+    fw[_TFB, t] = fb
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _refine(coefs, nd, fw, iw, t0, t1):
+    """Refine the bracketed zeros of tasks ``t0 <= t < t1`` (kind ``_ZERO``: of P, ``_DZERO``: of P';
+    ``_KNOWN`` tasks are skipped), P the polynomial of row ``iw[_TC, t]`` of ``coefs``, bracket
+    ``[fw[_TA, t], fw[_TB, t]]`` with the values ``fw[_TFA, t]``, ``fw[_TFB, t]`` of opposite signs there;
+    the zero goes to ``fw[_TOUT, t]``.
+
+    Newton's method safeguarded by bisection, for each task: start at the secant point; at each
+    iteration the bracket shrinks to the side of the sign change; a Newton step that stays in the
+    bracket is taken, and the task stops when it is below 1e-14 (panel coordinates); otherwise
+    the bracket is bisected, and the task stops when it is below 1e-14; it also stops where P is
+    exactly 0, and after 60 iterations.  The tasks run in lockstep (all Horner evaluations, then
+    all updates, the updates written without branches): their iterations do not wait on each
+    other's mispredicted branches.  Each task's arithmetic is its own, so its zero does not depend
+    on the other tasks.
     """
-    x = a - fa * (b - a) / (fb - fa)
+    ta = fw[_TA]
+    tb = fw[_TB]
+    tfa = fw[_TFA]
+    xs = fw[_TX]
+    fxs = fw[_TFX]
+    dxs = fw[_TDX]
+    out = fw[_TOUT]
+    tc = iw[_TC]
+    kind = iw[_TKIND]
+    act = iw[_TACT]
+    na = 0
+    for t in range(t0, t1):
+        if kind[t] == _KNOWN:
+            continue
+        a = ta[t]
+        fa = tfa[t]
+        xs[t] = a - fa * (tb[t] - a) / (fw[_TFB, t] - fa)
+        act[na] = t
+        na += 1
     for _ in range(60):
-        if deriv:
-            fx = horner_d(c, x)
-            dx = horner_d2(c, x)
-        else:
-            fx = c[c.size - 1]
-            dx = 0.0
-            for k in range(c.size - 2, -1, -1):
-                dx = dx * x + fx
-                fx = fx * x + c[k]
-        if fx == 0.0:
-            return x
-        if (fx > 0.0) == (fa > 0.0):
-            a = x
-            fa = fx
-        else:
-            b = x
-        if dx != 0.0:
+        if na == 0:
+            break
+        for u in range(na):
+            t = act[u]
+            c = tc[t]
+            x = xs[t]
+            if kind[t] == _DZERO:  # P' and P'' (the operations of horner_d and horner_d2)
+                r = 0.0
+                for k in range(nd - 1, 0, -1):
+                    r = r * x + k * coefs[c, k]
+                r2 = 0.0
+                for k in range(nd - 1, 1, -1):
+                    r2 = r2 * x + k * (k - 1) * coefs[c, k]
+                fxs[u] = r
+                dxs[u] = r2
+            else:  # P and P' in one pass
+                fx = coefs[c, nd - 1]
+                dx = 0.0
+                for k in range(nd - 2, -1, -1):
+                    dx = dx * x + fx
+                    fx = fx * x + coefs[c, k]
+                fxs[u] = fx
+                dxs[u] = dx
+        nn = 0
+        for u in range(na):
+            t = act[u]
+            x = xs[t]
+            fx = fxs[u]
+            dx = dxs[u]
+            zero = fx == 0.0
+            same = (fx > 0.0) == (tfa[t] > 0.0)
+            a = x if same else ta[t]
+            b = tb[t] if same else x
+            tfa[t] = fx if same else tfa[t]
             step = fx / dx
             xn = x - step
-            if a <= xn <= b:
-                if abs(step) < 1e-14:
-                    return xn
-                x = xn
-                continue
-        # Newton left the bracket (or P' = 0): bisect.  (The test above is not strict: once x
-        # is a bracket end, the converged Newton step may land on it.)
-        xn = 0.5 * (a + b)
-        if b - a < 1e-14:
-            return xn
-        x = xn
-    return x
+            # (not strict: once x is a bracket end, the converged Newton step may land on it)
+            newton = (dx != 0.0) & (a <= xn) & (xn <= b)
+            xn = xn if newton else 0.5 * (a + b)
+            done = zero | (newton & (abs(step) < 1e-14)) | ((not newton) & (b - a < 1e-14))
+            out[t] = x if zero else xn
+            ta[t] = a
+            tb[t] = b
+            xs[t] = xn
+            act[nn] = t
+            nn += 0 if done else 1
+        na = nn
+    for u in range(na):
+        out[act[u]] = xs[act[u]]
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")  # inlined into careful (see _segment)
@@ -237,29 +300,6 @@ def _scan_point(xn, q):
     return 1.0 + (q - N_MARGIN - n - 1) * (ETA / N_MARGIN)
 
 
-@nb.njit(cache=True, error_model="numpy")
-def _minimum(coef, xa, xb, fa, fb, da, db, ev, ne):
-    """A minimum of |P| in (xa, xb), where P keeps its sign at both ends (``fa``, ``fb``; ``da``,
-    ``db``: P' there): if it crosses zero, add its two zeros to the events; if it does not but
-    comes close (the pair of complex zeros ``xc +- i w`` of the local quadratic has
-    ``w < W_NEAR``), add a near-zero minimum at ``xc`` of width ``w``.  The caller has checked
-    that P' changes sign on (xa, xb) with |P| decreasing at xa."""
-    if fa == 0.0 or fb == 0.0 or (fa > 0.0) != (fb > 0.0):
-        return ne
-    xc = _root(coef, True, xa, xb, da, db)
-    fc = horner(coef, xc)
-    if fc == 0.0 or (fc > 0.0) != (fa > 0.0):
-        ne = _add_event(ev, ne, _root(coef, False, xa, xc, fa, fc), 0.0)
-        return _add_event(ev, ne, _root(coef, False, xc, xb, fc, fb), 0.0)
-    d2 = horner_d2(coef, xc)
-    if d2 == 0.0:
-        return ne
-    w = math.sqrt(abs(2.0 * fc / d2))
-    if w < W_NEAR:
-        ne = _add_event(ev, ne, xc, w)
-    return ne
-
-
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _reach(ev, ne, x, left, skip_zero_at_x):
     """Distance from ``x`` to the nearest event on its left (``left``) or right: |x - x_e| for a
@@ -277,12 +317,33 @@ def _reach(ev, ne, x, left, skip_zero_at_x):
     return d
 
 
-@nb.njit(cache=True, error_model="numpy")
-def careful(minv_t, data, xn, tx, tw, p, coef, ev, work):
-    """Integral over [-1, 1] of |P|^p, P the interpolant with monomial coefficients ``data @ minv_t``.
+@nb.njit(cache=True)
+def workspace(n_calls, n_data, n_nodes, n_jacobi):
+    """Work arrays for :func:`careful_batch` with up to ``n_calls`` interpolants of ``n_data``
+    coefficients on ``n_nodes`` nodes (rules of ``n_jacobi`` nodes): ``(coefs, work, ev, items,
+    n_items, fw, iw, rule_work, out)``; the results are in ``out[:nc]``."""
+    n_pts = n_nodes + 2 + 2 * N_MARGIN
+    n_tasks = n_calls * 3 * n_pts  # one per scan interval, two more per minimum that crosses zero
+    return (np.empty((n_calls, n_data)),
+            np.empty((1 + 2 * n_calls, 2 * N_MARGIN + 2)),
+            np.empty((2, 2 * n_pts)),
+            np.empty((n_calls, n_pts), dtype=np.int64),
+            np.empty(n_calls, dtype=np.int64),
+            np.empty((12, n_tasks)),
+            np.empty((4, n_tasks), dtype=np.int64),
+            # 16 columns or more: with 8 the quadrature kernel ran ~10 % slower on batches of the
+            # benchmark's points (a one-off measurement, recorded in issue 3's notes; cause not found)
+            np.empty((2, max(16, n_jacobi))),
+            np.empty(n_calls))
 
-    ``minv_t`` is :func:`rules`' ``vinv_t`` (``data``: the values at the nodes ``xn``, P of
-    degree n - 1) or ``hinv_t`` (``data``: values then derivatives d/dx at the nodes, Hermite P
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
+    """Integrals over [-1, 1] of |P_c|^p for ``c < nc``, P_c the interpolant with monomial
+    coefficients ``datas[c] @ minv_t``; the results go to ``ws[-1][:nc]`` (``ws``: :func:`workspace`).
+
+    ``minv_t`` is :func:`rules`' ``vinv_t`` (``datas[c]``: the values at the nodes ``xn``, P of
+    degree n - 1) or ``hinv_t`` (``datas[c]``: values then derivatives d/dx at the nodes, Hermite P
     of degree 2n - 1).  The scan points are ``N_MARGIN`` pieces of each margin of width
     ``ETA``, the panel ends and the nodes.  Events on the scan range are found as follows: a
     zero of P where P changes sign between scan points; and, between scan points where it does
@@ -290,89 +351,169 @@ def careful(minv_t, data, xn, tx, tw, p, coef, ev, work):
     close zeros (it crosses zero) or a *near-zero minimum* at ``xc`` with width ``w``, the
     imaginary part of the complex pair of zeros of P's local quadratic (``w < W_NEAR``): there
     |P|^p is analytic but varies on the scale ``w``, so Gauss rules on the whole panel would
-    converge slowly.  Zeros and minima are refined by safeguarded Newton.  The panel is cut at
-    the events inside it; a piece whose end is a zero gets the Gauss--Jacobi weight there, and
-    each piece is graded (:func:`_segment`) towards the nearest event beyond each of its ends
-    (at distance ``w`` for a minimum at the end itself).  ``coef`` (size of ``data``), ``ev``
-    (shape (2, m), m at least ``2 * (xn.size + 2 * N_MARGIN + 2)``) and ``work`` (shape
-    (5, m), m at least ``max(n_jacobi, 2 * N_MARGIN + 2)``) are work arrays.
+    converge slowly.  Zeros and minima are refined by safeguarded Newton (:func:`_refine`, all
+    the zeros of the batch in lockstep: first those of P and P' bracketed by the scan, then the
+    two zeros of each minimum that crosses zero).  The panel is cut at the events inside it; a
+    piece whose end is a zero gets the Gauss--Jacobi weight there, and each piece is graded
+    (:func:`_segment`) towards the nearest event beyond each of its ends (at distance ``w`` for
+    a minimum at the end itself).  Each result depends on its own ``datas[c]`` only.
     """
-    nd = data.size
+    coefs, work, ev, items, n_items, fw, iw, rule_work, out = ws
+    nd = datas.shape[1]
     n = xn.size
-    for k in range(nd):
-        coef[k] = 0.0
-    for m in range(nd):
-        dm = data[m]
-        for k in range(nd):
-            coef[k] += minv_t[m, k] * dm
-    ne = 0
-    n_pts = n + 2 + 2 * N_MARGIN
     hermite = nd == 2 * n
-    # P and P' at the scan points (rows 2, 3, 4 of ``work``: x, P, P'; rows indexed directly,
-    # which measured faster than taking row views): at the nodes from the data
-    # (Hermite), at the 2 (N_MARGIN + 1) margin points by Horner passes over all of them at once
-    # (the operations of horner and horner_d in the same order, so the values are the same bits).
+    for c in range(nc):
+        for k in range(nd):
+            coefs[c, k] = 0.0
+        for m in range(nd):
+            dm = datas[c, m]
+            for k in range(nd):
+                coefs[c, k] += minv_t[m, k] * dm
+    n_pts = n + 2 + 2 * N_MARGIN
+    # P and P' at the 2 (N_MARGIN + 1) margin points (row 0: x; rows 1 + 2c, 2 + 2c: P_c, P_c'),
+    # by Horner passes over all of them at once (the operations of horner and horner_d in the
+    # same order, so the values are the same bits); at the nodes they are the data (Hermite).
     nm = N_MARGIN + 1
     for q in range(nm):
-        work[2, q] = _scan_point(xn, q)
-        work[2, nm + q] = _scan_point(xn, N_MARGIN + n + 1 + q)
-    for q in range(2 * nm):
-        work[3, q] = coef[nd - 1]
-        work[4, q] = (nd - 1) * coef[nd - 1]
-    for k in range(nd - 2, -1, -1):
-        c = coef[k]
+        work[0, q] = _scan_point(xn, q)
+        work[0, nm + q] = _scan_point(xn, N_MARGIN + n + 1 + q)
+    for c in range(nc):
+        rp = 1 + 2 * c
+        rd = 2 + 2 * c
         for q in range(2 * nm):
-            work[3, q] = work[3, q] * work[2, q] + c
-    for k in range(nd - 2, 0, -1):
-        c = k * coef[k]
-        for q in range(2 * nm):
-            work[4, q] = work[4, q] * work[2, q] + c
-    xa = work[2, 0]
-    fa = work[3, 0]
-    da = work[4, 0]
-    for q in range(1, n_pts):
-        if q < nm:
-            xb = work[2, q]
-            fb = work[3, q]
-            db = work[4, q]
-        elif q <= N_MARGIN + n:  # a node: P and (Hermite data) P' are given
-            xb = xn[q - nm]
-            fb = data[q - nm]
-            db = data[n + q - nm] if hermite else horner_d(coef, xb)
-        else:
-            r = q - n
-            xb = work[2, r]
-            fb = work[3, r]
-            db = work[4, r]
+            work[rp, q] = coefs[c, nd - 1]
+            work[rd, q] = (nd - 1) * coefs[c, nd - 1]
+        for k in range(nd - 2, -1, -1):
+            cc = coefs[c, k]
+            for q in range(2 * nm):
+                work[rp, q] = work[rp, q] * work[0, q] + cc
+        for k in range(nd - 2, 0, -1):
+            cc = k * coefs[c, k]
+            for q in range(2 * nm):
+                work[rd, q] = work[rd, q] * work[0, q] + cc
+    # The scan: each interval between scan points gives at most one item, in order: a zero at
+    # its left end (a _KNOWN task), a bracketed zero of P (a _ZERO task), or a minimum of |P| (a
+    # _DZERO task, listed as item -1 - m, m its number; fw's _M* rows keep its ends).
+    nt = 0
+    n_min = 0
+    for c in range(nc):
+        rp = 1 + 2 * c
+        rd = 2 + 2 * c
+        ni = 0
+        xa = work[0, 0]
+        fa = work[rp, 0]
+        da = work[rd, 0]
+        for q in range(1, n_pts):
+            if q < nm:
+                xb = work[0, q]
+                fb = work[rp, q]
+                db = work[rd, q]
+            elif q <= N_MARGIN + n:  # a node: P and (Hermite data) P' are given
+                xb = xn[q - nm]
+                fb = datas[c, q - nm]
+                db = datas[c, n + q - nm] if hermite else horner_d(coefs[c], xb)
+            else:
+                r = q - n
+                xb = work[0, r]
+                fb = work[rp, r]
+                db = work[rd, r]
+            if fa == 0.0:
+                _task(fw, iw, nt, c, _KNOWN, xa, xa, 0.0, 0.0)
+                fw[_TOUT, nt] = xa
+                items[c, ni] = nt
+                ni += 1
+                nt += 1
+            elif fb != 0.0 and (fa > 0.0) != (fb > 0.0):
+                _task(fw, iw, nt, c, _ZERO, xa, xb, fa, fb)
+                items[c, ni] = nt
+                ni += 1
+                nt += 1
+            elif (fb != 0.0 and da != 0.0 and db != 0.0 and (da > 0.0) != (db > 0.0)
+                  and (da > 0.0) != (fa > 0.0)):
+                # |P| decreases at xa and P' changes sign before xb, P keeping its sign: a
+                # minimum (tested here, not in a call: the test fails for most intervals)
+                _task(fw, iw, nt, c, _DZERO, xa, xb, da, db)
+                iw[_MTASK, n_min] = nt
+                fw[_MXA, n_min] = xa
+                fw[_MXB, n_min] = xb
+                fw[_MFA, n_min] = fa
+                fw[_MFB, n_min] = fb
+                items[c, ni] = -1 - n_min
+                ni += 1
+                n_min += 1
+                nt += 1
+            xa = xb
+            fa = fb
+            da = db
         if fa == 0.0:
-            ne = _add_event(ev, ne, xa, 0.0)
-        elif fb != 0.0 and (fa > 0.0) != (fb > 0.0):
-            ne = _add_event(ev, ne, _root(coef, False, xa, xb, fa, fb), 0.0)
-        elif da != 0.0 and db != 0.0 and (da > 0.0) != (db > 0.0) and (da > 0.0) != (fa > 0.0):
-            # |P| has a minimum between the scan points (tested here, not in the call: the test
-            # fails for most pairs, and a call costs as much as the test)
-            ne = _minimum(coef, xa, xb, fa, fb, da, db, ev, ne)
-        xa = xb
-        fa = fb
-        da = db
-    if fa == 0.0:
-        ne = _add_event(ev, ne, xa, 0.0)
-    # Pieces between -1, the events inside the panel, and 1.
-    total = 0.0
-    a = -1.0
-    q = 0
-    while q < ne and ev[0, q] <= -1.0:
-        q += 1
-    while True:
-        b = ev[0, q] if q < ne and ev[0, q] < 1.0 else 1.0
-        if b > a:
-            ra = _reach(ev, ne, a, False, False) == 0.0
-            rb = _reach(ev, ne, b, True, False) == 0.0
-            dl = _reach(ev, ne, a, True, True)
-            dr = _reach(ev, ne, b, False, True)
-            total += _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work)
-        if b == 1.0:
-            break
-        a = b
-        q += 1
-    return total
+            _task(fw, iw, nt, c, _KNOWN, xa, xa, 0.0, 0.0)
+            fw[_TOUT, nt] = xa
+            items[c, ni] = nt
+            ni += 1
+            nt += 1
+        n_items[c] = ni
+    _refine(coefs, nd, fw, iw, 0, nt)
+    # The minima: P at the zero xc of P'.  If it has crossed zero, its two zeros (on each side of
+    # xc) are new tasks (_MTASK becomes -1 - the first of them); if not, the width w of the
+    # near-zero minimum goes to _MFA (inf: not near enough to zero).
+    nt2 = nt
+    for m in range(n_min):
+        t = iw[_MTASK, m]
+        c = iw[_TC, t]
+        xc = fw[_TOUT, t]
+        fc = horner(coefs[c], xc)
+        fa = fw[_MFA, m]
+        if fc == 0.0 or (fc > 0.0) != (fa > 0.0):
+            _task(fw, iw, nt2, c, _ZERO, fw[_MXA, m], xc, fa, fc)
+            _task(fw, iw, nt2 + 1, c, _ZERO, xc, fw[_MXB, m], fc, fw[_MFB, m])
+            iw[_MTASK, m] = -1 - nt2
+            nt2 += 2
+        else:
+            d2 = horner_d2(coefs[c], xc)
+            w = math.sqrt(abs(2.0 * fc / d2)) if d2 != 0.0 else np.inf
+            fw[_MFA, m] = w if w < W_NEAR else np.inf
+    if nt2 > nt:
+        _refine(coefs, nd, fw, iw, nt, nt2)
+    # Per interpolant: the events, sorted, then the pieces between -1, the events inside the
+    # panel, and 1.
+    for c in range(nc):
+        ne = 0
+        for s in range(n_items[c]):
+            it = items[c, s]
+            if it >= 0:
+                ne = _add_event(ev, ne, fw[_TOUT, it], 0.0)
+                continue
+            m = -1 - it
+            t = iw[_MTASK, m]
+            if t < 0:
+                ne = _add_event(ev, ne, fw[_TOUT, -1 - t], 0.0)
+                ne = _add_event(ev, ne, fw[_TOUT, -t], 0.0)
+            elif fw[_MFA, m] < np.inf:
+                ne = _add_event(ev, ne, fw[_TOUT, t], fw[_MFA, m])
+        total = 0.0
+        a = -1.0
+        q = 0
+        while q < ne and ev[0, q] <= -1.0:
+            q += 1
+        while True:
+            b = ev[0, q] if q < ne and ev[0, q] < 1.0 else 1.0
+            if b > a:
+                ra = _reach(ev, ne, a, False, False) == 0.0
+                rb = _reach(ev, ne, b, True, False) == 0.0
+                dl = _reach(ev, ne, a, True, True)
+                dr = _reach(ev, ne, b, False, True)
+                total += _segment(coefs[c], tx, tw, a, b, ra, rb, dl, dr, p, rule_work)
+            if b == 1.0:
+                break
+            a = b
+            q += 1
+        out[c] = total
+
+
+@nb.njit(cache=True, error_model="numpy")
+def careful(minv_t, data, xn, tx, tw, p):
+    """:func:`careful_batch` for one interpolant (``data``: its node data): the integral over
+    [-1, 1] of |P|^p."""
+    ws = workspace(1, data.size, xn.size, tx.shape[1])
+    careful_batch(minv_t, data.reshape((1, data.size)), 1, xn, tx, tw, p, ws)
+    return ws[-1][0]

@@ -189,28 +189,28 @@ def _node_fields(st, g0, n_nodes, alpha, beta, scales, fv, dfv):
 def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld):
     """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of lane ``j``.
 
-    ``st`` has shape ((k1 - k0) * n_nodes, 6, B): the states at the nodes of those panels.  Each
-    lane's sum runs over its panels in order, then over the components (so its result does not
-    depend on the other lanes); the field is evaluated for all lanes of a panel at once.
+    ``st`` has shape ((k1 - k0) * n_nodes, 6, B): the states at the nodes of those panels.  Per
+    panel: the field at the nodes for all lanes at once; the plain rule on each component that
+    passes the test; the careful quadrature (:func:`ldpend._quadrature.careful_batch`) on all the
+    others of the panel together.  Each lane's sum runs over its panels in order, then over the
+    components, so its result does not depend on the other lanes.
     """
     lanes = ld.size
     fv = np.empty((4, n_nodes, lanes))
     dfv = np.empty((4, n_nodes, lanes))
-    data = np.empty(2 * n_nodes)
-    coef = np.empty(2 * n_nodes)
-    events = np.empty((2, 2 * (n_nodes + 2 + 2 * _q.N_MARGIN)))
-    # 16 columns or more: with 8 the quadrature kernel ran ~10 % slower on batches of the
-    # benchmark's points (a one-off measurement, recorded in issue 3's notes; cause not found)
-    work = np.empty((5, max(16, tx.shape[1], 2 * _q.N_MARGIN + 2)))
+    datas = np.empty((4 * lanes, 2 * n_nodes))
+    ws = _q.workspace(4 * lanes, 2 * n_nodes, n_nodes, tx.shape[1])
+    results = ws[-1]
+    plain = np.empty((4, lanes))
+    which = np.empty((4, lanes), dtype=np.int64)  # the careful call of (i, j), -1 for the plain rule
     acc = np.zeros(lanes)
     for k in range(k0, k1):
         g0 = (k - k0) * n_nodes
         _node_fields(st, g0, n_nodes, alpha, beta, halves, fv, dfv)
+        nc = 0
         for j in range(lanes):
             if k >= n_panels[j]:
                 continue
-            half = halves[j]
-            a_j = acc[j]
             for i in range(4):
                 lo = np.inf
                 hi = 0.0
@@ -227,14 +227,26 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
                     hi = max(hi, a)
                 if (pos and neg) or lo < kappa * hi:
                     for m in range(n_nodes):
-                        data[m] = fv[i, m, j]
-                        data[n_nodes + m] = dfv[i, m, j]
-                    a_j += half * _q.careful(hinv, data, xn, tx, tw, p, coef, events, work)
+                        datas[nc, m] = fv[i, m, j]
+                        datas[nc, n_nodes + m] = dfv[i, m, j]
+                    which[i, j] = nc
+                    nc += 1
                 else:
                     sacc = 0.0
                     for m in range(n_nodes):
                         sacc += wn[m] * _q.powp(fv[i, m, j], p)
-                    a_j += half * sacc
+                    plain[i, j] = sacc
+                    which[i, j] = -1
+        if nc > 0:
+            _q.careful_batch(hinv, datas, nc, xn, tx, tw, p, ws)
+        for j in range(lanes):
+            if k >= n_panels[j]:
+                continue
+            half = halves[j]
+            a_j = acc[j]
+            for i in range(4):
+                c = which[i, j]
+                a_j += half * (results[c] if c >= 0 else plain[i, j])
             acc[j] = a_j
     for j in range(lanes):
         ld[j] += acc[j]

@@ -91,8 +91,7 @@ def _careful(f, df, p, hermite):
     n = 6 if hermite else 8
     xn, wn, vinv_t, hinv_t, tx, tw = Q.rules(n, 12, p)
     data = np.concatenate([f(xn), df(xn)]) if hermite else f(xn)
-    return Q.careful(hinv_t if hermite else vinv_t, data, xn, tx, tw, p, np.empty(data.size), np.empty((2, 40)),
-                     np.empty((5, 12)))
+    return Q.careful(hinv_t if hermite else vinv_t, data, xn, tx, tw, p)
 
 
 @settings(max_examples=60, deadline=None)
