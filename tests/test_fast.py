@@ -151,6 +151,29 @@ def test_careful_without_zeros_is_the_gauss_rule():
     assert _careful(f, lambda x: 1.0 + 0.2 * x, 0.5, True) == pytest.approx(want, rel=1e-13)
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), nc=st.integers(1, 16), p=st.sampled_from([0.3, 0.5, 1.0]))
+def test_careful_batch_equals_one_at_a_time(seed, nc, p):
+    """The careful quadratures of a batch (their zeros refined in lockstep) give each interpolant
+    bitwise what it gets alone, whatever the other members: cubics with zeros inside the panel, in
+    its margins, near-tangencies, and none."""
+    rng = np.random.default_rng(seed)
+    xn, wn, vinv_t, hinv_t, tx, tw = Q.rules(6, 8, p)
+    datas = np.empty((nc, 12))
+    for c in range(nc):
+        r1 = rng.uniform(-2.5, 2.5)
+        r2 = r1 + rng.choice([rng.uniform(1e-6, 1e-3), rng.uniform(0.01, 3.0)])
+        shift = rng.choice([0.0, rng.uniform(-0.05, 0.05)])  # lifts the pair off the axis: a near-zero minimum
+        scale = rng.uniform(0.1, 10.0)
+        datas[c, :6] = scale * ((xn - r1) * (xn - r2) + shift) * (2.5 - xn)
+        datas[c, 6:] = scale * ((2.0 * xn - r1 - r2) * (2.5 - xn) - ((xn - r1) * (xn - r2) + shift))
+    ws = Q.workspace(16, 12, 6, 8)
+    Q.careful_batch(hinv_t, datas, nc, xn, tx, tw, p, ws)
+    alone = [Q.careful(hinv_t, datas[c].copy(), xn, tx, tw, p) for c in range(nc)]
+    assert ws[-1][:nc].tolist() == alone
+    assert all(math.isfinite(v) and v > 0.0 for v in alone)
+
+
 # ---------------------------------------------------------------- the LD against converged references
 
 def test_fast_ld_against_converged_reference(references):
