@@ -119,13 +119,15 @@ _ZERO, _DZERO, _KNOWN = 0, 1, 2
 
 @nb.njit(cache=True, inline="always")
 def _task(fw, iw, t, c, kind, a, b, fa, fb):
-    """Task ``t`` of :func:`_refine`: a zero of kind ``kind`` of interpolant ``c`` in [a, b]."""
+    """Task ``t`` of :func:`_refine`: a zero of kind ``kind`` of interpolant ``c`` in [a, b] (its
+    output is ``a`` until refined: the zero itself for a ``_KNOWN`` task, with ``a = b``)."""
     iw[_TC, t] = c
     iw[_TKIND, t] = kind
     fw[_TA, t] = a
     fw[_TB, t] = b
     fw[_TFA, t] = fa
     fw[_TFB, t] = fb
+    fw[_TOUT, t] = a
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -419,7 +421,6 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
                 db = work[rd, r]
             if fa == 0.0:
                 _task(fw, iw, nt, c, _KNOWN, xa, xa, 0.0, 0.0)
-                fw[_TOUT, nt] = xa
                 items[c, ni] = nt
                 ni += 1
                 nt += 1
@@ -445,9 +446,8 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
             xa = xb
             fa = fb
             da = db
-        if fa == 0.0:
+        if fa == 0.0:  # a zero at the last scan point
             _task(fw, iw, nt, c, _KNOWN, xa, xa, 0.0, 0.0)
-            fw[_TOUT, nt] = xa
             items[c, ni] = nt
             ni += 1
             nt += 1
