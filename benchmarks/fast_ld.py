@@ -423,11 +423,18 @@ def todays_cost_factor(coarse):
 
         a = pick(points).sort_values(key).reset_index(drop=True)
         b = pick(stored_points).sort_values(key).reset_index(drop=True)
-        bitwise = len(a) == len(b) and all(np.array_equal(a[c].to_numpy(), b[c].to_numpy(), equal_nan=True) for c in cols)
+        same_points = len(a) == len(b) and all(np.array_equal(a[c].to_numpy(), b[c].to_numpy()) for c in ("theta1", "p1"))
+        bitwise = same_points and all(np.array_equal(a[c].to_numpy(), b[c].to_numpy(), equal_nan=True) for c in cols)
         stored_s = float(pick(stored_levels).seconds.iloc[0])
         today_s = float(pick(now).seconds.iloc[0])
-        rows.append({"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "points": len(a),
-                     "stored_s": stored_s, "today_s": today_s, "today/stored": today_s / stored_s, "bitwise": bitwise})
+        row = {"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "points": len(a),
+               "stored_s": stored_s, "today_s": today_s, "today/stored": today_s / stored_s, "bitwise": bitwise}
+        if same_points:  # how far today's values are from the stored ones (relative), and the level's decisions
+            for c in ("LD", "D", "S"):
+                row[f"max_rel_{c}"] = float(np.nanmax(np.abs(a[c].to_numpy() / b[c].to_numpy() - 1.0)))
+            sl, nl = pick(stored_levels).iloc[0], pick(now).iloc[0]
+            row["same_fractions"] = all(sl[f"fraction_{k}"] == nl[f"fraction_{k}"] for k in ("D", "R", "C", "S"))
+        rows.append(row)
     sample = pd.DataFrame(rows)
     return sample.today_s.sum() / sample.stored_s.sum(), sample
 
@@ -463,7 +470,7 @@ def part_scale():
     lines.append(sample.to_string(index=False, float_format=lambda x: f"{x:.4g}") + "\n")
     lines.append(f"today / stored: {factor:.2f}, so the fast-mode study is about {hours * factor:,.0f} core-hours with "
                  f"today's code (the points recomputed are bitwise the stored ones: "
-                 f"{'yes' if sample.bitwise.all() else 'NO'})\n")
+                 f"{'yes' if sample.bitwise.all() else 'no; max_rel_*: the largest relative difference from the stored values, same_fractions: the level chaotic fractions of all four indicators unchanged'})\n")
     for name in ("alpha1_fast_n100", "alpha1_sigma8_n200", "fig5_slice_n100"):
         st = sweep.sweep_status(data / name)
         lines.append(f"book sweep data/{name}: {st.core_hours.sum():.2f} core-hours "

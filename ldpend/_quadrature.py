@@ -32,10 +32,33 @@ import math
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once: LLVM's ``llvm.fma``, a fused multiply-add where the CPU has one
+    and a correctly rounded library call where it does not, so the same bits on every machine
+    and every LLVM version (unlike letting the compiler contract ``a * b + c`` on its own).  The
+    Horner recurrences of the quadrature use it: half the latency of a multiply then an add."""
+    sig = types.float64(a, b, c)
+
+    def codegen(context, builder, signature, args):
+        vals = [context.cast(builder, v, t, types.float64) for v, t in zip(args, signature.args)]
+        d = ir.DoubleType()
+        f = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(f, vals)
+
+    return sig, codegen
+
 
 #: Width (in panel coordinates, the panel being [-1, 1]) of the margins searched for zeros
-#: outside the panel, and the number of pieces each margin is scanned in.
-ETA = 0.75
+#: outside the panel, and the number of pieces each margin is scanned in.  (0.75 until session 8
+#: of issue 3: 0.5 costs 8 % less quadrature time and moves the LDs of ``benchmarks/fast_ld.py``
+#: by at most 2e-9, median 2e-11, far below the trajectory's own error at tolerance 1e-8.)
+ETA = 0.5
 N_MARGIN = 2
 #: A minimum of |P| that does not cross zero is a break point when the complex zeros of its
 #: local quadratic lie closer than this to the real axis (panel coordinates).
@@ -88,7 +111,7 @@ def horner(c, x):
     """The polynomial with monomial coefficients ``c`` (ascending) at ``x``."""
     r = 0.0
     for k in range(c.size - 1, -1, -1):
-        r = r * x + c[k]
+        r = fma(r, x, c[k])
     return r
 
 
@@ -97,7 +120,7 @@ def horner_d(c, x):
     """The derivative of the polynomial ``c`` at ``x``."""
     r = 0.0
     for k in range(c.size - 1, 0, -1):
-        r = r * x + k * c[k]
+        r = fma(r, x, k * c[k])
     return r
 
 
@@ -106,7 +129,7 @@ def horner_d2(c, x):
     """The second derivative of the polynomial ``c`` at ``x``."""
     r = 0.0
     for k in range(c.size - 1, 1, -1):
-        r = r * x + k * (k - 1) * c[k]
+        r = fma(r, x, k * (k - 1) * c[k])
     return r
 
 
@@ -139,9 +162,10 @@ def _refine(coefs, nd, fw, iw, t0, t1):
 
     Newton's method safeguarded by bisection, for each task: start at the secant point; at each
     iteration the bracket shrinks to the side of the sign change; a Newton step that stays in the
-    bracket is taken, and the task stops when it is below 1e-14 (panel coordinates); otherwise
-    the bracket is bisected, and the task stops when it is below 1e-14; it also stops where P is
-    exactly 0, and after 60 iterations.  The tasks run in lockstep (all Horner evaluations, then
+    bracket is taken, and the task stops when it is below 1e-9 (panel coordinates: Newton
+    converges quadratically at a simple zero, so the point it returns is then within ~1e-16 of
+    it); otherwise the bracket is bisected, and the task stops when it is below 1e-14; it also
+    stops where P is exactly 0, and after 60 iterations.  The tasks run in lockstep (all Horner evaluations, then
     all updates, the updates written without branches): their iterations do not wait on each
     other's mispredicted branches.  Each task's arithmetic is its own, so its zero does not depend
     on the other tasks.
@@ -175,18 +199,18 @@ def _refine(coefs, nd, fw, iw, t0, t1):
             if kind[t] == _DZERO:  # P' and P'' (the operations of horner_d and horner_d2)
                 r = 0.0
                 for k in range(nd - 1, 0, -1):
-                    r = r * x + k * coefs[c, k]
+                    r = fma(r, x, k * coefs[c, k])
                 r2 = 0.0
                 for k in range(nd - 1, 1, -1):
-                    r2 = r2 * x + k * (k - 1) * coefs[c, k]
+                    r2 = fma(r2, x, k * (k - 1) * coefs[c, k])
                 fxs[u] = r
                 dxs[u] = r2
             else:  # P and P' in one pass
                 fx = coefs[c, nd - 1]
                 dx = 0.0
                 for k in range(nd - 2, -1, -1):
-                    dx = dx * x + fx
-                    fx = fx * x + coefs[c, k]
+                    dx = fma(dx, x, fx)
+                    fx = fma(fx, x, coefs[c, k])
                 fxs[u] = fx
                 dxs[u] = dx
         nn = 0
@@ -205,7 +229,7 @@ def _refine(coefs, nd, fw, iw, t0, t1):
             # (not strict: once x is a bracket end, the converged Newton step may land on it)
             newton = (dx != 0.0) & (a <= xn) & (xn <= b)
             xn = xn if newton else 0.5 * (a + b)
-            done = zero | (newton & (abs(step) < 1e-14)) | ((not newton) & (b - a < 1e-14))
+            done = zero | (newton & (abs(step) < 1e-9)) | ((not newton) & (b - a < 1e-14))
             out[t] = x if zero else xn
             ta[t] = a
             tb[t] = b
@@ -229,10 +253,10 @@ def _rule(coef, tx, tw, k, a, b, p, work):
     for d in range(coef.size - 2, -1, -1):
         c = coef[d]
         for m in range(nq):
-            work[1, m] = work[1, m] * work[0, m] + c
+            work[1, m] = fma(work[1, m], work[0, m], c)
     s = 0.0
     for m in range(nq):
-        s += tw[k, m] * powp(work[1, m], p)
+        s = fma(tw[k, m], powp(work[1, m], p), s)
     return half * s
 
 
@@ -370,7 +394,7 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
         for m in range(nd):
             dm = datas[c, m]
             for k in range(nd):
-                coefs[c, k] += minv_t[m, k] * dm
+                coefs[c, k] = fma(minv_t[m, k], dm, coefs[c, k])
     n_pts = n + 2 + 2 * N_MARGIN
     # P and P' at the 2 (N_MARGIN + 1) margin points (row 0: x; rows 1 + 2c, 2 + 2c: P_c, P_c'),
     # by Horner passes over all of them at once (the operations of horner and horner_d in the
@@ -388,11 +412,11 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
         for k in range(nd - 2, -1, -1):
             cc = coefs[c, k]
             for q in range(2 * nm):
-                work[rp, q] = work[rp, q] * work[0, q] + cc
+                work[rp, q] = fma(work[rp, q], work[0, q], cc)
         for k in range(nd - 2, 0, -1):
             cc = k * coefs[c, k]
             for q in range(2 * nm):
-                work[rd, q] = work[rd, q] * work[0, q] + cc
+                work[rd, q] = fma(work[rd, q], work[0, q], cc)
     # The scan: each interval between scan points gives at most one item, in order: a zero at
     # its left end (a _KNOWN task), a bracketed zero of P (a _ZERO task), or a minimum of |P| (a
     # _DZERO task, listed as item -1 - m, m its number; fw's _M* rows keep its ends).
