@@ -151,6 +151,21 @@ def test_careful_without_zeros_is_the_gauss_rule():
     assert _careful(f, lambda x: 1.0 + 0.2 * x, 0.5, True) == pytest.approx(want, rel=1e-13)
 
 
+def test_fma_rounds_once():
+    """The quadrature's fma is fused: (1 + 2^-30)^2 - (1 + 2^-29) is 2^-60 exactly, which a
+    multiply then an add rounds to 0."""
+    import numba as nb
+
+    @nb.njit
+    def f(a, b, c):
+        return Q.fma(a, b, c)
+
+    a = 1.0 + 2.0**-30
+    assert f(a, a, -(1.0 + 2.0**-29)) == 2.0**-60
+    assert a * a - (1.0 + 2.0**-29) == 0.0
+    assert f(3, 2.0, 1) == 7.0  # integer arguments are converted
+
+
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), nc=st.integers(1, 16), p=st.sampled_from([0.3, 0.5, 1.0]))
 def test_careful_batch_equals_one_at_a_time(seed, nc, p):
