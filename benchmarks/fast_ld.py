@@ -6,7 +6,8 @@ by SALI in this run, t_final = 3000).  Parts (``--part``, default all):
 
 accuracy
     LD and D, R, C, S of every point by the paper's mode and the fast mode at rtol = atol = 1e-8
-    (and 1e-10), against a converged reference: the fast mode at tol 1e-15 with a finer
+    (and 2e-9, the first tolerance of Taylor order 12, and 1e-10), against a converged
+    reference: the fast mode at tol 1e-15 with a finer
     quadrature (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).  How we know it
     converged: a second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node Jacobi) and
     the paper's mode at rtol 1e-13 are printed beside it.
@@ -23,7 +24,9 @@ cost
 settings
     The quadrature's resolution (panel width in Taylor steps, Gauss--Legendre nodes, Jacobi
     nodes; ``ldpend.fast.quadrature``) against its cost per point and the LD error of the
-    regular orbits' centres (against ``ldpend.fast.reference_ld``), at tol 1e-8 and 1e-10.
+    regular orbits' centres (against ``ldpend.fast.reference_ld``), at one tolerance per Taylor
+    order 11, 12, 13, 15, the error split into the integration's and the quadrature's: the
+    measurements behind ``ldpend.fast.RESOLUTION``.
 classification
     Ensembles of ``--n-class`` points at (alpha, sigma, H0) = (1, 1, 20) and (1, 8, 0): how often
     the fast and the paper's modes agree per indicator (each with its own histogram threshold),
@@ -129,6 +132,12 @@ def sali_labels():
     return np.array(out)
 
 
+def _column(mode, rtol):
+    """``fast8`` for (fast, 1e-8), ``fast2e-9`` for (fast, 2e-9)."""
+    e = -math.log10(rtol)
+    return f"{mode}{round(e)}" if abs(e - round(e)) < 1e-9 else f"{mode}{rtol:.0e}".replace("e-0", "e-")
+
+
 def part_accuracy():
     numba.set_num_threads(1)
     label = sali_labels()
@@ -144,13 +153,14 @@ def part_accuracy():
         paper13.append(L.lagrangian_descriptor(pend, st, mode="paper", rtol=1e-13, atol=1e-13))
     paper13 = np.concatenate(paper13)
     runs = {("paper", 1e-8): indicators("paper", 1e-8), ("fast", 1e-8): indicators("fast", 1e-8),
+            ("fast", 2e-9): indicators("fast", 2e-9),  # the first tolerance of Taylor order 12
             ("paper", 1e-10): indicators("paper", 1e-10), ("fast", 1e-10): indicators("fast", 1e-10)}
     rows = []
     for i in range(len(POINTS)):
         r = {"point": f"s={POINTS[i][1]:g} H0={POINTS[i][2]:g} ({POINTS[i][3]}, {POINTS[i][4]})", "SALI": label[i],
              "LD_ref": ref.LD[i], "ref2": abs(ref2.LD[i] / ref.LD[i] - 1), "paper13": abs(paper13[i] / ref.LD[i] - 1)}
         for (mode, rtol), df in runs.items():
-            r[f"{mode}{-int(round(math.log10(rtol)))}"] = abs(df.LD[i] / ref.LD[i] - 1)
+            r[_column(mode, rtol)] = abs(df.LD[i] / ref.LD[i] - 1)
         rows.append(r)
     t = pd.DataFrame(rows)
     pd.set_option("display.width", 250)
@@ -159,7 +169,10 @@ def part_accuracy():
     reg = label == "regular"
     lines.append(f"\nregular orbits ({reg.sum()}): max LD error  ref2 {t.ref2[reg].max():.1e}, paper@1e-13 "
                  f"{t.paper13[reg].max():.1e}, paper@1e-8 {t.paper8[reg].max():.1e}, fast@1e-8 {t.fast8[reg].max():.1e}, "
-                 f"paper@1e-10 {t.paper10[reg].max():.1e}, fast@1e-10 {t.fast10[reg].max():.1e}\n")
+                 f"fast@2e-9 {t['fast2e-9'][reg].max():.1e}, paper@1e-10 {t.paper10[reg].max():.1e}, "
+                 f"fast@1e-10 {t.fast10[reg].max():.1e}\n")
+    lines.append(f"regular orbits within 1e-8: fast@1e-8 {(t.fast8[reg] < 1e-8).sum()}/{reg.sum()}, fast@2e-9 "
+                 f"{(t['fast2e-9'][reg] < 1e-8).sum()}/{reg.sum()}, fast@1e-10 {(t.fast10[reg] < 1e-8).sum()}/{reg.sum()}\n")
     lines.append("\n## Indicators of regular orbits: value / reference value (target: within a factor 2)\n")
     rows = []
     for i in np.flatnonzero(reg):
@@ -168,12 +181,12 @@ def part_accuracy():
             r[f"{k}_ref"] = ref[k][i]
             r[f"{k}_ref2"] = ref2[k][i] / ref[k][i]
             for (mode, rtol), df in runs.items():
-                if rtol == 1e-8:
-                    r[f"{k}_{mode}8"] = df[k][i] / ref[k][i]
+                if rtol in (1e-8, 2e-9):
+                    r[f"{k}_{_column(mode, rtol)}"] = df[k][i] / ref[k][i]
         rows.append(r)
     q = pd.DataFrame(rows)
     lines.append(q.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
-    for mode in ("paper8", "fast8", "ref2"):
+    for mode in ("paper8", "fast8", "fast2e-9", "ref2"):
         worst = {k: np.exp(np.abs(np.log(q[f"{k}_{mode}"]))).max() for k in INDICATORS}
         lines.append(f"worst factor from the reference, {mode}: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()) + "\n")
     lines.append("\n## Chaotic orbits: LD relative difference (only the classification is meaningful)\n")
@@ -351,11 +364,17 @@ def part_cost():
 
 
 #: Quadrature resolutions compared by the settings part (the first is the default).
-SETTINGS = [{}, dict(panel_steps=6.0), dict(panel_steps=3.0, n_nodes=4), dict(panel_steps=6.0, n_nodes=8),
-            dict(panel_steps=8.0, n_nodes=8), dict(panel_steps=12.0, n_nodes=12), dict(n_jacobi=6)]
+#: Candidate resolutions of the settings part (panel width in Taylor steps, nodes, Jacobi nodes).
+SETTINGS = [(4.0, 6, 8), (4.0, 6, 6), (3.0, 6, 8), (4.0, 7, 8), (2.0, 6, 8), (3.0, 7, 8), (2.0, 8, 8), (6.0, 8, 8)]
+#: One tolerance per Taylor order 11, 12, 13, 15 (heyoka's tolerance sets only the order).
+SETTINGS_TOLS = (1e-8, 2e-9, 1e-10, 1e-12)
 
 
 def part_settings():
+    """Per tolerance: the integration's own error (the fast mode with the reference's fine
+    quadrature, against ``reference_ld``), then per resolution the quadrature's own error (against
+    that same trajectory with the fine quadrature), the total error and the cost per point.  This
+    is where ``fast.RESOLUTION`` comes from."""
     numba.set_num_threads(1)
     label = sali_labels()
     cases = []
@@ -364,24 +383,38 @@ def part_settings():
         pend = L.DoublePendulum(alpha, sigma)
         states = five_states(pend, energy, theta1, p1)
         cases.append((pend, states, fast.reference_ld(pend, states[:1])[0]))
-    lines = [header("Quadrature settings: cost per point and LD error of regular orbits")]
-    lines.append(f"# {len(cases)} regular points (SALI); error: the centre's LD against ldpend.fast.reference_ld; "
-                 f"defaults panel_steps={fast.PANEL_STEPS:g}, n_nodes={fast.N_NODES}, n_jacobi={fast.N_JACOBI}\n")
+    lines = [header("Quadrature resolution by tolerance: the integration's and the quadrature's error, cost")]
+    lines.append(f"# {len(cases)} regular points (SALI); errors: the centre's LD, relative. integration: fast mode with "
+                 f"the fine quadrature {REF} against ldpend.fast.reference_ld; quadrature: against the same "
+                 "trajectory with the fine quadrature; total: against reference_ld. ms_per_point: five trajectories, "
+                 "one thread, best of 3. default: the resolution fast.RESOLUTION picks at that tolerance.\n")
     rows = []
-    for tol in (1e-8, 1e-10):
-        for q in SETTINGS:
-            with fast.quadrature(**q):
-                t, err = 0.0, []
-                for pend, states, ref in cases:
-                    dt, ld, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", tol))
+    for tol in SETTINGS_TOLS:
+        with fast.quadrature(**REF):
+            fine = np.array([L.lagrangian_descriptor(pend, states[:1], mode="fast", rtol=tol, atol=tol)[0]
+                             for pend, states, _ in cases])
+        ref = np.array([c[2] for c in cases])
+        integ = np.abs(fine / ref - 1)
+        lines.append(f"tol {tol:g} (Taylor order {fast.taylor_order(tol)}): integration error max {integ.max():.2e}, "
+                     f"median {np.median(integ):.2e}\n")
+        for panel_steps, n_nodes, n_jacobi in SETTINGS:
+            with fast.quadrature(panel_steps, n_nodes, n_jacobi):
+                t, ld = 0.0, []
+                for pend, states, _ in cases:
+                    dt, out, _, _ = best_of(lambda: _timed(integrate_ld, pend, states, "fast", tol))
                     t += dt
-                    err.append(abs(ld[0] / ref - 1))
-            err = np.array(err)
-            rows.append({"settings": ", ".join(f"{k}={v:g}" for k, v in q.items()) or "default", "tol": tol,
-                         "ms_per_point": 1e3 * t / len(cases), "max_error": err.max(), "median_error": np.median(err),
-                         "below_1e-8": f"{(err < 1e-8).sum()}/{len(err)}"})
+                    ld.append(out[0])
+            ld = np.array(ld)
+            quad = np.abs(ld / fine - 1)
+            total = np.abs(ld / ref - 1)
+            rows.append({"tol": tol, "order": fast.taylor_order(tol), "panel_steps": panel_steps, "n_nodes": n_nodes,
+                         "n_jacobi": n_jacobi,
+                         "default": "*" if fast.resolution(tol) == (panel_steps, n_nodes, n_jacobi) else "",
+                         "ms_per_point": 1e3 * t / len(cases), "integration_max": integ.max(), "quadrature_max": quad.max(),
+                         "quadrature_median": np.median(quad), "total_max": total.max(), "total_median": np.median(total),
+                         "below_1e-8": f"{(total < 1e-8).sum()}/{len(total)}"})
     t = pd.DataFrame(rows)
-    lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
+    lines.append("\n" + t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
     write("settings", lines)
 
 

@@ -343,17 +343,69 @@ def _reach(ev, ne, x, left, skip_zero_at_x):
     return d
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _hidden_pair(xa, fa, da, xb, fb, db):
+    """Where to split the scan interval [xa, xb] when P' may vanish twice inside it (NaN if not).
+
+    P' has the same sign at both ends, but the derivative of the cubic Hermite interpolant of
+    (fa, da, fb, db) on [xa, xb], the quadratic q(s) = da (1 - s) + db s + c s (1 - s) with
+    c = 6 (fb - fa) / (xb - xa) - 3 (da + db), reaches the other sign at its vertex s* in (0, 1):
+    P probably has a minimum and a maximum between the scan points (an S-shape: up to three
+    zeros, or a near-zero extremum, that no sign change of P or P' at the scan points reveals).
+    Split at xa + s* (xb - xa), the cubic's inflection point, each half then has one of them.
+    """
+    h = xb - xa
+    ch = 6.0 * (fb - fa) - 3.0 * (da + db) * h  # c h
+    # one branch, rarely taken, and no division before it (the test runs on every scan interval)
+    if not ((da * db > 0.0) & (ch * da < 0.0) & (abs(db - da) * h < abs(ch))):
+        return np.nan
+    c = ch / h
+    s = 0.5 + 0.5 * (db - da) / c
+    qs = da + (db - da) * s + c * s * (1.0 - s)
+    if (qs > 0.0) == (da > 0.0):
+        return np.nan
+    return xa + s * (xb - xa)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db):
+    """One interval [xa, xb] of :func:`careful_batch`'s scan of interpolant ``c``: record at most
+    one item (a zero at xa, a bracketed zero of P, or a minimum of |P|) and its task; returns the
+    new counts ``(ni, nt, n_min)`` of items of ``c``, tasks, and minima."""
+    if fa == 0.0:
+        _task(fw, iw, nt, c, _KNOWN, xa, xa, 0.0, 0.0)
+        items[c, ni] = nt
+        return ni + 1, nt + 1, n_min
+    if fb != 0.0 and (fa > 0.0) != (fb > 0.0):
+        _task(fw, iw, nt, c, _ZERO, xa, xb, fa, fb)
+        items[c, ni] = nt
+        return ni + 1, nt + 1, n_min
+    if fb != 0.0 and da != 0.0 and db != 0.0 and (da > 0.0) != (db > 0.0) and (da > 0.0) != (fa > 0.0):
+        # |P| decreases at xa and P' changes sign before xb, P keeping its sign: a minimum
+        _task(fw, iw, nt, c, _DZERO, xa, xb, da, db)
+        iw[_MTASK, n_min] = nt
+        fw[_MXA, n_min] = xa
+        fw[_MXB, n_min] = xb
+        fw[_MFA, n_min] = fa
+        fw[_MFB, n_min] = fb
+        items[c, ni] = -1 - n_min
+        return ni + 1, nt + 1, n_min + 1
+    return ni, nt, n_min
+
+
 @nb.njit(cache=True)
 def workspace(n_calls, n_data, n_nodes, n_jacobi):
     """Work arrays for :func:`careful_batch` with up to ``n_calls`` interpolants of ``n_data``
     coefficients on ``n_nodes`` nodes (rules of ``n_jacobi`` nodes): ``(coefs, work, ev, items,
     n_items, fw, iw, rule_work, out)``; the results are in ``out[:nc]``."""
     n_pts = n_nodes + 2 + 2 * N_MARGIN
-    n_tasks = n_calls * 3 * n_pts  # one per scan interval, two more per minimum that crosses zero
+    # a scan interval gives two items at most (split by _hidden_pair), each item one task and
+    # two more for a minimum that crosses zero, and two events
+    n_tasks = n_calls * 6 * n_pts
     return (np.empty((n_calls, n_data)),
             np.empty((1 + 2 * n_calls, 2 * N_MARGIN + 2)),
-            np.empty((2, 2 * n_pts)),
-            np.empty((n_calls, n_pts), dtype=np.int64),
+            np.empty((2, 4 * n_pts)),
+            np.empty((n_calls, 2 * n_pts), dtype=np.int64),
             np.empty(n_calls, dtype=np.int64),
             np.empty((12, n_tasks)),
             np.empty((4, n_tasks), dtype=np.int64),
@@ -417,9 +469,10 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
             cc = k * coefs[c, k]
             for q in range(2 * nm):
                 work[rd, q] = fma(work[rd, q], work[0, q], cc)
-    # The scan: each interval between scan points gives at most one item, in order: a zero at
-    # its left end (a _KNOWN task), a bracketed zero of P (a _ZERO task), or a minimum of |P| (a
-    # _DZERO task, listed as item -1 - m, m its number; fw's _M* rows keep its ends).
+    # The scan: each interval between scan points (split in two where _hidden_pair finds an
+    # S-shape) gives at most one item, in order: a zero at its left end (a _KNOWN task), a
+    # bracketed zero of P (a _ZERO task), or a minimum of |P| (a _DZERO task, listed as item
+    # -1 - m, m its number; fw's _M* rows keep its ends): see _scan_step.
     nt = 0
     n_min = 0
     for c in range(nc):
@@ -443,30 +496,15 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
                 xb = work[0, r]
                 fb = work[rp, r]
                 db = work[rd, r]
-            if fa == 0.0:
-                _task(fw, iw, nt, c, _KNOWN, xa, xa, 0.0, 0.0)
-                items[c, ni] = nt
-                ni += 1
-                nt += 1
-            elif fb != 0.0 and (fa > 0.0) != (fb > 0.0):
-                _task(fw, iw, nt, c, _ZERO, xa, xb, fa, fb)
-                items[c, ni] = nt
-                ni += 1
-                nt += 1
-            elif (fb != 0.0 and da != 0.0 and db != 0.0 and (da > 0.0) != (db > 0.0)
-                  and (da > 0.0) != (fa > 0.0)):
-                # |P| decreases at xa and P' changes sign before xb, P keeping its sign: a
-                # minimum (tested here, not in a call: the test fails for most intervals)
-                _task(fw, iw, nt, c, _DZERO, xa, xb, da, db)
-                iw[_MTASK, n_min] = nt
-                fw[_MXA, n_min] = xa
-                fw[_MXB, n_min] = xb
-                fw[_MFA, n_min] = fa
-                fw[_MFB, n_min] = fb
-                items[c, ni] = -1 - n_min
-                ni += 1
-                n_min += 1
-                nt += 1
+            xm = _hidden_pair(xa, fa, da, xb, fb, db)
+            if xm == xm:  # (not NaN) an S-shape between the scan points: first [xa, xm]
+                fm = horner(coefs[c], xm)
+                dm = horner_d(coefs[c], xm)
+                ni, nt, n_min = _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xm, fm, dm)
+                xa = xm
+                fa = fm
+                da = dm
+            ni, nt, n_min = _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db)
             xa = xb
             fa = fb
             da = db

@@ -11,10 +11,12 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    does not loosen as the angles wind (the same right-hand side as
    :func:`ldpend.model.rhs_kernel`, with :math:`\Delta\theta` from the angle-difference formulas).
    The step control sees only the flow, never the LD.
-2. **The integrand is sampled exactly**: the time axis is cut into panels of ``PANEL_STEPS``
+2. **The integrand is sampled exactly**: the time axis is cut into panels of ``panel_steps``
    mean Taylor steps (estimated on ``[0, 10]``), and heyoka's dense output (the Taylor
-   polynomial of each step) gives the state at the ``N_NODES`` Gauss--Legendre nodes of every
-   panel; the vector field is evaluated there.  The steps and the dense output are heyoka's own
+   polynomial of each step) gives the state at the ``n_nodes`` Gauss--Legendre nodes of every
+   panel; the vector field is evaluated there.  The resolution follows the tolerance
+   (:data:`RESOLUTION`, :func:`resolution`), so that the quadrature's error stays below the
+   integration's.  The steps and the dense output are heyoka's own
    compiled functions, called from a numba loop (:mod:`ldpend._heyoka_step`: bitwise heyoka's
    ``propagate_grid``, without its per-point bookkeeping; heyoka's loop is the fallback).
 3. **The cusps are integrated, not stepped over**: :mod:`ldpend._quadrature` uses Gauss--Legendre
@@ -47,16 +49,30 @@ from . import _quadrature as _q
 from .integrate import MAX_STEPS, NOT_FINITE, SUCCESS
 from .model import _energy_batch
 
-__all__ = ["integrate_ld_fast", "quadrature", "reference_ld", "convergence_table", "BATCH", "N_NODES", "N_JACOBI", "PANEL_STEPS"]
+__all__ = ["integrate_ld_fast", "quadrature", "resolution", "taylor_order", "reference_ld", "convergence_table", "BATCH", "N_NODES",
+           "N_JACOBI", "PANEL_STEPS", "RESOLUTION"]
 
 #: Trajectories per heyoka batch integrator (SIMD lanes; 4 doubles fill an AVX2 register).
 BATCH = 4
-#: Gauss--Legendre nodes per quadrature panel.
+#: Gauss--Legendre nodes per quadrature panel (at the default tolerance; see :data:`RESOLUTION`).
 N_NODES = 6
-#: Nodes of the Gauss--Jacobi rules on the pieces of a careful panel.
+#: Nodes of the Gauss--Jacobi rules on the pieces of a careful panel (likewise).
 N_JACOBI = 8
-#: Panel width in mean Taylor steps (estimated on the first ``PILOT_TIME`` time units).
+#: Panel width in mean Taylor steps, estimated on the first ``PILOT_TIME`` time units (likewise).
 PANEL_STEPS = 4.0
+#: The quadrature's resolution by Taylor order: rows ``(max_order, panel_steps, n_nodes, n_jacobi)``;
+#: the first row with ``order <= max_order`` applies, ``order`` being heyoka's for the tolerance,
+#: ceil(1 - ln(tol) / 2): 11 for tol in [2.1e-9, 1.2e-8), 12 down to 2.8e-10, 13 down to 3.8e-11.
+#: (heyoka's tolerance sets only the order; the step size follows from the Taylor coefficients,
+#: so tolerances of the same order give the same trajectory.)  Chosen so that the quadrature's
+#: own error stays below the integration's, on the 16 regular orbits of ``benchmarks/fast_ld.py``
+#: (issue 3, session 9): the integration's error, measured with a fine quadrature, is at most
+#: 1.3e-7 at order 11, 3.4e-9 at order 12, 1.3e-9 at 13, 3.5e-11 at 14; the quadrature's own error
+#: (against the same trajectory with a fine quadrature) at most 3.5e-8 with panels of 4 steps and
+#: 6 nodes, 3.2e-9 with 3 steps and 6 nodes, 7e-11 with 2 steps and 8 nodes.  (With 4 steps and
+#: 6 nodes at every order, the LD stopped converging: 1.9e-8 at tol 1e-12.)
+RESOLUTION = ((11, PANEL_STEPS, N_NODES, N_JACOBI), (13, 3.0, 6, 8), (10**9, 2.0, 8, 8))
+_override = {}  # set by quadrature()
 #: Panel counts are rounded up to a multiple of this (see :func:`_batch`).
 PANEL_QUANTUM = 64
 #: Time span of the pilot integration that sets the panel width.
@@ -70,23 +86,40 @@ _SKIP_QUADRATURE = False
 
 @contextlib.contextmanager
 def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
-    """Temporarily change the quadrature's resolution (for convergence studies and references).
+    """Temporarily fix the quadrature's resolution, whatever the tolerance (for convergence
+    studies and references); the arguments left ``None`` still follow :data:`RESOLUTION`.
 
     >>> with quadrature(panel_steps=1.0, n_nodes=12, n_jacobi=16):   # a finer reference
     ...     ld = lagrangian_descriptor(pend, states, mode="fast", rtol=1e-15, atol=1e-15)
     """
-    global PANEL_STEPS, N_NODES, N_JACOBI
-    old = (PANEL_STEPS, N_NODES, N_JACOBI)
-    if panel_steps is not None:
-        PANEL_STEPS = float(panel_steps)
-    if n_nodes is not None:
-        N_NODES = int(n_nodes)
-    if n_jacobi is not None:
-        N_JACOBI = int(n_jacobi)
+    old = dict(_override)
+    for key, value, kind in (("panel_steps", panel_steps, float), ("n_nodes", n_nodes, int),
+                             ("n_jacobi", n_jacobi, int)):
+        if value is not None:
+            _override[key] = kind(value)
     try:
         yield
     finally:
-        PANEL_STEPS, N_NODES, N_JACOBI = old
+        _override.clear()
+        _override.update(old)
+
+
+def resolution(tol):
+    """``(panel_steps, n_nodes, n_jacobi)`` of the quadrature at tolerance ``tol``: the row of
+    :data:`RESOLUTION` for heyoka's Taylor order at ``tol``, with the values fixed by
+    :func:`quadrature` in its place."""
+    order = taylor_order(tol)
+    for max_order, panel_steps, n_nodes, n_jacobi in RESOLUTION:
+        if order <= max_order:
+            break
+    return (float(_override.get("panel_steps", panel_steps)), int(_override.get("n_nodes", n_nodes)),
+            int(_override.get("n_jacobi", n_jacobi)))
+
+
+def taylor_order(tol):
+    """heyoka's Taylor order at tolerance ``tol``: ceil(1 - ln(tol) / 2), heyoka's own rule (a test
+    checks it against its integrators' ``order``, 60 tolerances from 1e-16 to 1e-6 matched)."""
+    return math.ceil(-math.log(tol) / 2 + 1)
 
 
 _local = threading.local()  # one integrator per (thread, tolerance); freed with its thread
@@ -371,7 +404,7 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
     """
     import heyoka as hy
 
-    xn, wn, hinv, tx, tw = rules
+    xn, wn, hinv, tx, tw, panel_steps = rules
     nn = xn.size
     ta = _integrator(tol)
     y0 = np.empty((6, BATCH))
@@ -389,7 +422,7 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
         pars[0] = pend.alpha
         pars[1] = pend.beta
         ld, final, lane_status, steps = _run_batch(
-            compiled[0], compiled[1], y0, pars, ta.order, float(tau), min(tau, PILOT_TIME), PANEL_STEPS,
+            compiled[0], compiled[1], y0, pars, ta.order, float(tau), min(tau, PILOT_TIME), panel_steps,
             PANEL_QUANTUM, PANELS_PER_CHUNK, max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
             not _SKIP_QUADRATURE)
         return ld, final, _HS_STATUS[lane_status], steps
@@ -401,7 +434,7 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
     ta.state[:] = y0
     ta.propagate_until(t_pilot, max_steps=max_steps)
     pilot_steps = np.array([r[3] for r in ta.propagate_res], dtype=np.int64)
-    n_panels, widths, halves = _panel_grid(pilot_steps, float(tau), float(t_pilot), PANEL_STEPS, PANEL_QUANTUM)
+    n_panels, widths, halves = _panel_grid(pilot_steps, float(tau), float(t_pilot), panel_steps, PANEL_QUANTUM)
     n_max = int(n_panels.max())
     # Row layout of lane j: [0], the nodes of panels 0..n_j-1, tau, then nodes past tau up to n_max.
     rows = np.empty((1 + n_max * nn + 1, BATCH))
@@ -444,8 +477,9 @@ def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=No
     from concurrent.futures import ThreadPoolExecutor
 
     n = states.shape[0]
-    xn, wn, _, hinv, tx, tw = _q.rules(N_NODES, N_JACOBI, p)
-    rules = (xn, wn, hinv, tx, tw)
+    panel_steps, n_nodes, n_jacobi = resolution(tol)
+    xn, wn, _, hinv, tx, tw = _q.rules(n_nodes, n_jacobi, p)
+    rules = (xn, wn, hinv, tx, tw, panel_steps)
     blocks = []
     for start in range(0, n, BATCH):
         lanes = min(BATCH, n - start)

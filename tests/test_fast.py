@@ -143,6 +143,29 @@ def test_careful_hard_cases(roots):
     assert _careful(f, df, 0.5, True) == pytest.approx(want, rel=1e-9)
 
 
+@settings(max_examples=80, deadline=None)
+@given(r1=st.floats(-1.6, 1.4), g1=st.floats(0.01, 0.25), g2=st.floats(0.01, 0.25),
+       lift=st.sampled_from([0.0, 1.0]), p=st.sampled_from([0.3, 0.5, 1.0]))
+def test_careful_close_triples_match_mpmath(r1, g1, g2, lift, p):
+    """Three zeros closer together than the nodes (an S-shaped P: a minimum and a maximum between two
+    scan points, where neither P nor P' changes sign between them or P changes sign only once), or
+    the same S lifted off the axis so that only one zero is left, next to a near-zero extremum."""
+    r2, r3 = r1 + g1, r1 + g1 + g2
+    coef = np.poly([r1, r2, r3])
+    x_min = max(np.roots(np.polyder(coef)).real)  # the minimum, between r2 and r3
+    lift = -1.05 * lift * np.polyval(coef, x_min)  # lift = 1: the minimum 5 % of its depth above zero
+
+    def f(x):
+        return (x - r1) * (x - r2) * (x - r3) + lift
+
+    def df(x):
+        return (x - r2) * (x - r3) + (x - r1) * (x - r3) + (x - r1) * (x - r2)
+
+    roots = np.roots(coef + [0.0, 0.0, 0.0, lift])
+    want = _reference_integral(f, [r.real for r in roots] + [x_min], p)  # mpmath needs the dip as a break point
+    assert _careful(f, df, p, True) == pytest.approx(want, rel=1e-9)
+
+
 def test_careful_without_zeros_is_the_gauss_rule():
     def f(x):
         return 3.0 + x + 0.1 * x * x
@@ -189,25 +212,61 @@ def test_careful_batch_equals_one_at_a_time(seed, nc, p):
     assert all(math.isfinite(v) and v > 0.0 for v in alone)
 
 
+@pytest.mark.parametrize("tol", [1e-8, 2.1e-9, 2.0e-9, 3e-10, 2.7e-10, 1e-10, 3.7e-11, 1e-12, 1e-15])
+def test_taylor_order_is_heyokas(tol):
+    """The quadrature's resolution follows heyoka's order (fast.RESOLUTION): the rule that
+    predicts it must be heyoka's, including next to the tolerances where it changes."""
+    import heyoka as hy
+
+    x, v = hy.make_vars("x", "v")
+    assert fast.taylor_order(tol) == hy.taylor_adaptive([(x, v), (v, -x)], [0.0, 1.0], tol=tol).order
+
+
+def test_resolution_follows_the_order():
+    assert fast.resolution(1e-8) == (fast.PANEL_STEPS, fast.N_NODES, fast.N_JACOBI)
+    assert fast.resolution(2e-9) == (3.0, 6, 8)  # order 12
+    assert fast.resolution(1e-12) == (2.0, 8, 8)
+    with fast.quadrature(n_nodes=12):
+        assert fast.resolution(1e-8) == (fast.PANEL_STEPS, 12, fast.N_JACOBI)
+        with fast.quadrature(panel_steps=1.0):
+            assert fast.resolution(1e-12) == (1.0, 12, 8)
+        assert fast.resolution(1e-12) == (2.0, 12, 8)
+    assert fast.resolution(1e-12) == (2.0, 8, 8)
+
+
 # ---------------------------------------------------------------- the LD against converged references
 
 def test_fast_ld_against_converged_reference(references):
-    """Measured (benchmarks/results/fast_ld_accuracy.txt): 7e-11 and 5e-8 at tol 1e-8, 3e-10 and
-    2e-9 at 1e-10; the paper's mode at 1e-8 is off by 3e-5 and 3e-4."""
-    for (pend, s, ref), bound8, bound10 in zip(references, (1e-9, 2e-7), (1e-9, 1e-8)):
+    """Measured: 6e-11 and 4.9e-8 at tol 1e-8 (Taylor order 11), 1.0e-10 and 2.2e-9 at 2e-9 (order
+    12), 1.0e-10 and 6e-10 at 1e-10; the paper's mode at 1e-8 is off by 3e-5 and 3e-4."""
+    for (pend, s, ref), bound8, bound_tight in zip(references, (1e-9, 2e-7), (1e-9, 1e-8)):
         ld8 = L.lagrangian_descriptor(pend, s, mode="fast")[0]
-        ld10 = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-10, atol=1e-10)[0]
         assert abs(ld8 / ref - 1) < bound8
-        assert abs(ld10 / ref - 1) < bound10
+        for tol in (2e-9, 1e-10):
+            ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
+            assert abs(ld / ref - 1) < bound_tight
         paper = L.lagrangian_descriptor(pend, s, mode="paper")[0]
         assert abs(paper / ref - 1) > 10 * abs(ld8 / ref - 1)  # the cusps cost the paper's mode accuracy
 
 
+def test_the_ld_converges_with_the_tolerance(references):
+    """At tol 1e-12 and 1e-15 the quadrature follows the order (fast.RESOLUTION: panels of 2 steps,
+    8 nodes) and the LD keeps converging: measured 3e-11 and 2e-11 at 1e-12, 3e-11 and 4e-11
+    at 1e-15.  (With the resolution of tol 1e-8 at every tolerance it stalled at 2e-8 on the 16
+    regular orbits of benchmarks/fast_ld.py.)"""
+    for pend, s, ref in references:
+        for tol in (1e-12, 1e-15):
+            ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
+            assert abs(ld / ref - 1) < 2e-10
+
+
 def test_default_quadrature_is_converged(references):
-    """The default quadrature's own error (at tol 1e-15, so the integration error is negligible):
-    measured 1.4e-10 and 4.6e-9, at most the integration error at tol 1e-8 (7e-11 and 5e-8)."""
+    """The quadrature of order 11 (the default tolerance) on its own: at tol 1e-15, where the
+    integration's error is negligible; measured 1.6e-10 and 4.6e-9, at most the integration's
+    error at tol 1e-8 (6e-11 and 4.9e-8)."""
     for (pend, s, ref), bound in zip(references, (1e-9, 1e-8)):
-        ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
+        with fast.quadrature(*fast.resolution(1e-8)):
+            ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
         assert abs(ld / ref - 1) < bound
 
 
