@@ -176,7 +176,8 @@ def _field(c1, s1, c2, s2, p1, p2, alpha, beta):
 
 @nb.njit(cache=True, error_model="numpy")
 def _node_fields(st, g0, n_nodes, alpha, beta, scales, fv, dfv):
-    """The vector field and its derivative along the flow at the nodes of one panel, all lanes.
+    """The vector field and its derivative along the flow at the nodes of one panel, for the
+    first ``fv.shape[2]`` lanes.
 
     ``fv[i, m, j]``: f_i at node m of lane j (:func:`_field`); ``dfv[i, m, j]``: d f_i / dx there,
     x the panel coordinate (dt/dx = ``scales[j]``), from the chain rule on the form of
@@ -190,7 +191,7 @@ def _node_fields(st, g0, n_nodes, alpha, beta, scales, fv, dfv):
     ba = beta / alpha
     for m in range(n_nodes):
         g = g0 + m
-        for j in range(st.shape[2]):
+        for j in range(fv.shape[2]):
             c1 = st[g, 0, j]
             s1 = st[g, 1, j]
             c2 = st[g, 2, j]
@@ -323,11 +324,12 @@ def _grid_rows(rows, r_first, n_panels, widths, halves, xn, tau):
 
 @nb.njit(cache=True, nogil=True)
 def _run_batch(step_f, d_out_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, panels_per_chunk,
-               max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature):
+               max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active):
     """:func:`_batch` for heyoka's compiled step (:mod:`ldpend._heyoka_step`): pilot, grids, steps,
     dense output and quadrature in one kernel, with the same arithmetic in the same order as the
     Python path around heyoka's own loop (so bitwise the same LD, state, status and steps).
-    ``with_quadrature=False`` skips the quadrature (for the benchmark's split of the cost)."""
+    ``with_quadrature=False`` skips the quadrature (for the benchmark's split of the cost).  Only
+    the first ``n_active`` lanes get a quadrature (the others pad the batch: their LD stays 0)."""
     dim, lanes = y0.shape
     nn = xn.size
     state = y0.copy()
@@ -367,7 +369,7 @@ def _run_batch(step_f, d_out_f, y0, pars, order, tau, t_pilot, panel_steps, quan
             break
         if with_quadrature:
             _panels(out[1:r1 - r0 + 1], k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, alpha, beta, kappa,
-                    ld)
+                    ld[:n_active])
         for j in range(lanes):
             tau_row = 1 + n_panels[j] * nn
             if r0 <= tau_row < r1:
@@ -393,8 +395,9 @@ def _outcome_status(hy, res):
     return out
 
 
-def _batch(pend, block, tau, p, tol, max_steps, rules):
-    """LD, final state, status and steps of one batch of ``BATCH`` states (runs in a worker thread).
+def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
+    """LD, final state, status and steps of one batch of ``BATCH`` states (runs in a worker thread);
+    the lanes from ``n_active`` on only pad the batch (no quadrature: their LD comes out 0).
 
     Each lane has its own panel width, ``tau / n_j`` with ``n_j`` panels set by its own pilot
     (rounded up to a multiple of ``PANEL_QUANTUM``, so that nearby initial conditions, such as a
@@ -424,7 +427,7 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
         ld, final, lane_status, steps = _run_batch(
             compiled[0], compiled[1], y0, pars, ta.order, float(tau), min(tau, PILOT_TIME), panel_steps,
             PANEL_QUANTUM, PANELS_PER_CHUNK, max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
-            not _SKIP_QUADRATURE)
+            not _SKIP_QUADRATURE, n_active)
         return ld, final, _HS_STATUS[lane_status], steps
     ta.pars[0] = pend.alpha
     ta.pars[1] = pend.beta
@@ -460,7 +463,8 @@ def _batch(pend, block, tau, p, tol, max_steps, rules):
             break
         out = np.ascontiguousarray(out[1:])
         if not _SKIP_QUADRATURE:
-            _panels(out, k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA, ld)
+            _panels(out, k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
+                    ld[:n_active])
         for lane in range(BATCH):
             if r0 <= tau_row[lane] < r1:
                 final[:, lane] = out[tau_row[lane] - r0, :, lane]
@@ -486,15 +490,15 @@ def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=No
         block = np.empty((BATCH, 4))
         block[:lanes] = states[start:start + lanes]
         block[lanes:] = states[start + lanes - 1]  # padding lanes repeat the last state
-        blocks.append(block)
+        blocks.append((block, lanes))
     if workers is None:
         workers = nb.get_num_threads()
     workers = max(1, min(int(workers), len(blocks)))
     if workers == 1:
-        results = [_batch(pend, b, tau, p, tol, max_steps, rules) for b in blocks]
+        results = [_batch(pend, b, tau, p, tol, max_steps, rules, m) for b, m in blocks]
     else:
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            results = list(pool.map(lambda b: _batch(pend, b, tau, p, tol, max_steps, rules), blocks))
+            results = list(pool.map(lambda bm: _batch(pend, bm[0], tau, p, tol, max_steps, rules, bm[1]), blocks))
     ld = np.concatenate([r[0] for r in results])[:n]
     yf = np.concatenate([r[1] for r in results], axis=1)[:, :n]
     status = np.concatenate([r[2] for r in results])[:n]
