@@ -57,9 +57,12 @@ def fma(typingctx, a, b, c):
 #: Width (in panel coordinates, the panel being [-1, 1]) of the margins searched for zeros
 #: outside the panel, and the number of pieces each margin is scanned in.  (0.75 until session 8
 #: of issue 3: 0.5 costs 8 % less quadrature time and moves the LDs of ``benchmarks/fast_ld.py``
-#: by at most 2e-9, median 2e-11, far below the trajectory's own error at tolerance 1e-8.)
+#: by at most 2e-9, median 2e-11, far below the trajectory's own error at tolerance 1e-8.
+#: N_MARGIN was 2 until session 9: one piece, now that :func:`_hidden_pair` looks inside each
+#: scan interval, costs 6 % less quadrature time and moves 46 of the 280 LDs of the benchmark's
+#: points by at most 9e-12.)
 ETA = 0.5
-N_MARGIN = 2
+N_MARGIN = 1
 #: A minimum of |P| that does not cross zero is a break point when the complex zeros of its
 #: local quadratic lie closer than this to the real axis (panel coordinates).
 W_NEAR = 2.0
