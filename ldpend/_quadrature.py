@@ -137,7 +137,7 @@ def horner_d2(c, x):
 
 
 # Rows of the task arrays of :func:`careful_batch` (``fw``: floats, ``iw``: integers).
-_TA, _TB, _TFA, _TFB, _TX, _TFX, _TDX, _TOUT, _MFA, _MFB, _MXA, _MXB = range(12)
+_TA, _TB, _TFA, _TFB, _TX, _TFX, _TDX, _TOUT, _MFA, _MFB, _MXA, _MXB, _TX0 = range(13)
 _TC, _TKIND, _TACT, _MTASK = range(4)
 #: Task kinds: a zero of P, a zero of P' (a minimum of |P|), an event already known (a zero at a scan point).
 _ZERO, _DZERO, _KNOWN = 0, 1, 2
@@ -146,7 +146,9 @@ _ZERO, _DZERO, _KNOWN = 0, 1, 2
 @nb.njit(cache=True, inline="always")
 def _task(fw, iw, t, c, kind, a, b, fa, fb):
     """Task ``t`` of :func:`_refine`: a zero of kind ``kind`` of interpolant ``c`` in [a, b] (its
-    output is ``a`` until refined: the zero itself for a ``_KNOWN`` task, with ``a = b``)."""
+    output is ``a`` until refined: the zero itself for a ``_KNOWN`` task, with ``a = b``); the
+    first iterate is the secant point (a ``_KNOWN`` task has none), unless the caller sets
+    ``fw[_TX0, t]`` to a better one."""
     iw[_TC, t] = c
     iw[_TKIND, t] = kind
     fw[_TA, t] = a
@@ -154,6 +156,8 @@ def _task(fw, iw, t, c, kind, a, b, fa, fb):
     fw[_TFA, t] = fa
     fw[_TFB, t] = fb
     fw[_TOUT, t] = a
+    if kind != _KNOWN:
+        fw[_TX0, t] = a - fa * (b - a) / (fb - fa)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -187,9 +191,7 @@ def _refine(coefs, nd, fw, iw, t0, t1):
     for t in range(t0, t1):
         if kind[t] == _KNOWN:
             continue
-        a = ta[t]
-        fa = tfa[t]
-        xs[t] = a - fa * (tb[t] - a) / (fw[_TFB, t] - fa)
+        xs[t] = fw[_TX0, t]
         act[na] = t
         na += 1
     for _ in range(60):
@@ -371,6 +373,41 @@ def _hidden_pair(xa, fa, da, xb, fb, db):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+def _cubic_zero(xa, fa, da, xb, fb, db, x_secant):
+    """A first iterate for the zero of P in [xa, xb] (P(xa), P(xb) of opposite signs): two Newton
+    steps, from the secant point, on the cubic Hermite interpolant of (fa, da, fb, db), which
+    is P to O(h^4) there (the secant point is only O(h^2)); the secant point if they leave the
+    bracket.  :func:`_refine` then needs fewer iterations on P itself."""
+    h = xb - xa
+    ha = da * h
+    hb = db * h
+    s = (x_secant - xa) / h
+    for _ in range(2):
+        s2 = s * s
+        val = fa * (2.0 * s2 * s - 3.0 * s2 + 1.0) + ha * (s2 * s - 2.0 * s2 + s) + fb * (3.0 * s2 - 2.0 * s2 * s) \
+            + hb * (s2 * s - s2)
+        der = (fa - fb) * (6.0 * s2 - 6.0 * s) + ha * (3.0 * s2 - 4.0 * s + 1.0) + hb * (3.0 * s2 - 2.0 * s)
+        s = s - val / der if der != 0.0 else -1.0
+    return xa + s * h if 0.0 < s < 1.0 else x_secant
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _quadratic_zero(xa, fa, da, xb, fb, db, x_secant):
+    """A first iterate for the zero of P' in [xa, xb] (P'(xa), P'(xb) of opposite signs): the zero
+    in (0, 1) of the derivative of the cubic Hermite interpolant of (fa, da, fb, db), the quadratic
+    q(s) = da (1 - s) + db s + c s (1 - s) of :func:`_hidden_pair`, by two Newton steps from the
+    secant point; the secant point if they leave the interval."""
+    h = xb - xa
+    c = 6.0 * (fb - fa) / h - 3.0 * (da + db)
+    s = (x_secant - xa) / h
+    for _ in range(2):
+        val = da + (db - da) * s + c * s * (1.0 - s)
+        der = db - da + c * (1.0 - 2.0 * s)
+        s = s - val / der if der != 0.0 else -1.0
+    return xa + s * h if 0.0 < s < 1.0 else x_secant
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db):
     """One interval [xa, xb] of :func:`careful_batch`'s scan of interpolant ``c``: record at most
     one item (a zero at xa, a bracketed zero of P, or a minimum of |P|) and its task; returns the
@@ -381,11 +418,13 @@ def _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db):
         return ni + 1, nt + 1, n_min
     if fb != 0.0 and (fa > 0.0) != (fb > 0.0):
         _task(fw, iw, nt, c, _ZERO, xa, xb, fa, fb)
+        fw[_TX0, nt] = _cubic_zero(xa, fa, da, xb, fb, db, fw[_TX0, nt])
         items[c, ni] = nt
         return ni + 1, nt + 1, n_min
     if fb != 0.0 and da != 0.0 and db != 0.0 and (da > 0.0) != (db > 0.0) and (da > 0.0) != (fa > 0.0):
         # |P| decreases at xa and P' changes sign before xb, P keeping its sign: a minimum
         _task(fw, iw, nt, c, _DZERO, xa, xb, da, db)
+        fw[_TX0, nt] = _quadratic_zero(xa, fa, da, xb, fb, db, fw[_TX0, nt])
         iw[_MTASK, n_min] = nt
         fw[_MXA, n_min] = xa
         fw[_MXB, n_min] = xb
@@ -410,7 +449,7 @@ def workspace(n_calls, n_data, n_nodes, n_jacobi):
             np.empty((2, 4 * n_pts)),
             np.empty((n_calls, 2 * n_pts), dtype=np.int64),
             np.empty(n_calls, dtype=np.int64),
-            np.empty((12, n_tasks)),
+            np.empty((13, n_tasks)),
             np.empty((4, n_tasks), dtype=np.int64),
             # 16 columns or more: with 8 the quadrature kernel ran ~10 % slower on batches of the
             # benchmark's points (a one-off measurement, recorded in issue 3's notes; cause not found)
