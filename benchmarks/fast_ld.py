@@ -365,7 +365,8 @@ def part_cost():
 
 #: Quadrature resolutions compared by the settings part (the first is the default).
 #: Candidate resolutions of the settings part (panel width in Taylor steps, nodes, Jacobi nodes).
-SETTINGS = [(4.0, 6, 8), (4.0, 6, 6), (3.0, 6, 8), (4.0, 7, 8), (2.0, 6, 8), (3.0, 7, 8), (2.0, 8, 8), (6.0, 8, 8)]
+SETTINGS = [(4.0, 6, 8), (4.0, 6, 6), (3.5, 6, 8), (3.0, 6, 8), (4.0, 7, 8), (2.0, 6, 8), (3.0, 7, 8), (2.0, 8, 8),
+            (6.0, 8, 8)]
 #: One tolerance per Taylor order 11, 12, 13, 15 (heyoka's tolerance sets only the order).
 SETTINGS_TOLS = (1e-8, 2e-9, 1e-10, 1e-12)
 

@@ -69,9 +69,10 @@ PANEL_STEPS = 4.0
 #: (issue 3, session 9): the integration's error, measured with a fine quadrature, is at most
 #: 1.3e-7 at order 11, 3.4e-9 at order 12, 1.3e-9 at 13, 3.5e-11 at 14; the quadrature's own error
 #: (against the same trajectory with a fine quadrature) at most 3.5e-8 with panels of 4 steps and
-#: 6 nodes, 3.2e-9 with 3 steps and 6 nodes, 7e-11 with 2 steps and 8 nodes.  (With 4 steps and
-#: 6 nodes at every order, the LD stopped converging: 1.9e-8 at tol 1e-12.)
-RESOLUTION = ((11, PANEL_STEPS, N_NODES, N_JACOBI), (13, 3.0, 6, 8), (10**9, 2.0, 8, 8))
+#: 6 nodes (5.2e-8 at order 12), 4.3e-9 with 3.5 steps and 6 nodes at order 12, 2.9e-9 with 3
+#: steps at order 13, 7e-11 with 2 steps and 8 nodes (``benchmarks/results/fast_ld_settings.txt``).
+#: (With 4 steps and 6 nodes at every order, the LD stopped converging: 1.9e-8 at tol 1e-12.)
+RESOLUTION = ((11, PANEL_STEPS, N_NODES, N_JACOBI), (12, 3.5, 6, 8), (13, 3.0, 6, 8), (10**9, 2.0, 8, 8))
 _override = {}  # set by quadrature()
 #: Panel counts are rounded up to a multiple of this (see :func:`_batch`).
 PANEL_QUANTUM = 64

@@ -224,7 +224,8 @@ def test_taylor_order_is_heyokas(tol):
 
 def test_resolution_follows_the_order():
     assert fast.resolution(1e-8) == (fast.PANEL_STEPS, fast.N_NODES, fast.N_JACOBI)
-    assert fast.resolution(2e-9) == (3.0, 6, 8)  # order 12
+    assert fast.resolution(2e-9) == (3.5, 6, 8)  # order 12
+    assert fast.resolution(1e-10) == (3.0, 6, 8)  # order 13
     assert fast.resolution(1e-12) == (2.0, 8, 8)
     with fast.quadrature(n_nodes=12):
         assert fast.resolution(1e-8) == (fast.PANEL_STEPS, 12, fast.N_JACOBI)
@@ -237,7 +238,7 @@ def test_resolution_follows_the_order():
 # ---------------------------------------------------------------- the LD against converged references
 
 def test_fast_ld_against_converged_reference(references):
-    """Measured: 6e-11 and 4.9e-8 at tol 1e-8 (Taylor order 11), 1.0e-10 and 2.2e-9 at 2e-9 (order
+    """Measured: 6e-11 and 4.9e-8 at tol 1e-8 (Taylor order 11), 1.5e-10 and 3.7e-9 at 2e-9 (order
     12), 1.0e-10 and 6e-10 at 1e-10; the paper's mode at 1e-8 is off by 3e-5 and 3e-4."""
     for (pend, s, ref), bound8, bound_tight in zip(references, (1e-9, 2e-7), (1e-9, 1e-8)):
         ld8 = L.lagrangian_descriptor(pend, s, mode="fast")[0]
