@@ -21,6 +21,8 @@ cost
     time into integration, dense output and quadrature.  The ``_hyloop`` columns repeat the fast
     mode and its ``dense_only`` with heyoka's own ``propagate_grid`` in place of
     ``ldpend._heyoka_step``'s numba loop (``LDPEND_HEYOKA_LOOP=1``; the same results bit for bit).
+    The fast mode is also timed at tol 2e-9 (``TOL12``: Taylor order 12, where it meets the
+    accuracy target; beside heyoka's floor at that tolerance) and 1e-10.
 settings
     The quadrature's resolution (panel width in Taylor steps, Gauss--Legendre nodes, Jacobi
     nodes; ``ldpend.fast.quadrature``) against its cost per point and the LD error of the
@@ -64,6 +66,8 @@ from ldpend.descriptors import integrate_ld
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TAU = 700.0
+#: The first tolerance of Taylor order 12 (order 11 runs from 2.1e-9 to 1.2e-8).
+TOL12 = 2e-9
 INDICATORS = ["D", "R", "C", "S"]
 
 # (alpha, sigma, H0, theta1, p1): drawn with sample_section(pend, H0, 30, seed=7) and
@@ -326,11 +330,14 @@ def part_cost():
         (t_fast10, *_), (t_dense, *_), (t_loop, *_), (t_dense_loop, *_), (t_dop, nfev_dop) = interleaved_best([
             fast_variant(1e-10), fast_variant(rtol, dense_only=True), fast_variant(rtol, hyloop=True),
             fast_variant(rtol, dense_only=True, hyloop=True), lambda: dop853_floor(pend, states, rtol)])
+        # Taylor order 12 (the first tolerance below order 11's range), its own floor beside it
+        (t_fast12, *_), (t_hy12, _) = interleaved_best([fast_variant(TOL12), lambda: heyoka_floor(pend, states, TOL12)])
         t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
         per = states.shape[0] / npts  # trajectories per point (5 unless a neighbour left the shell)
         rows.append({
             "sigma": sigma, "H0": energy, "points": npts,
             "scipy_ms": 1e3 * t_sp * per, "paper_ms": 1e3 * t_paper / npts, "fast_ms": 1e3 * t_fast / npts,
+            "fast_2e-9_ms": 1e3 * t_fast12 / npts, "floor_heyoka_2e-9_ms": 1e3 * t_hy12 / npts,
             "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
             "fast_hyloop_ms": 1e3 * t_loop / npts, "dense_only_hyloop_ms": 1e3 * t_dense_loop / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
@@ -343,8 +350,8 @@ def part_cost():
     lines.append("(times per point; nfev/steps per trajectory; SciPy: one trajectory timed once, times the "
                  "trajectories per point)\n")
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
-    tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms"]].mul(
-        t.points, axis=0).sum()
+    tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms", "fast_2e-9_ms",
+             "floor_heyoka_2e-9_ms", "fast_1e-10_ms"]].mul(t.points, axis=0).sum()
     n = t.points.sum()
     lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
                  f"per point, its dense output at the quadrature nodes and the code around it "
@@ -360,10 +367,14 @@ def part_cost():
     lines.append(f"targets: scipy/fast >= 400 ({'met' if tot.scipy_ms / tot.fast_ms >= 400 else 'NOT met'}), "
                  f"paper/fast >= 3 ({'met' if tot.paper_ms / tot.fast_ms >= 3 else 'NOT met'}), "
                  f"fast/floor <= 1.5 ({'met' if tot.fast_ms / tot.floor_heyoka_ms <= 1.5 else 'NOT met'})\n")
+    lines.append(f"at tol 2e-9 (Taylor order 12, where the LD of all 16 regular orbits comes within 1e-8: "
+                 f"fast_ld_accuracy.txt): fast {tot['fast_2e-9_ms'] / n:.4g} ms/point ({tot['fast_2e-9_ms'] / tot.fast_ms:.2f}x "
+                 f"tol 1e-8), paper@1e-8/fast@2e-9 {tot.paper_ms / tot['fast_2e-9_ms']:.2f}x, fast/heyoka floor at 2e-9 "
+                 f"{tot['fast_2e-9_ms'] / tot['floor_heyoka_2e-9_ms']:.2f}x; at tol 1e-10 (order 13) "
+                 f"{tot['fast_1e-10_ms'] / n:.4g} ms/point ({tot['fast_1e-10_ms'] / tot.fast_ms:.2f}x)\n")
     write("cost", lines)
 
 
-#: Quadrature resolutions compared by the settings part (the first is the default).
 #: Candidate resolutions of the settings part (panel width in Taylor steps, nodes, Jacobi nodes).
 SETTINGS = [(4.0, 6, 8), (4.0, 6, 6), (3.5, 6, 8), (3.0, 6, 8), (4.0, 7, 8), (2.0, 6, 8), (3.0, 7, 8), (2.0, 8, 8),
             (6.0, 8, 8)]
