@@ -750,8 +750,10 @@ def compare_stores(a, b, indicators=INDICATORS, by=()):
       chaotic fractions;
     * ``points``; ``class_diff``: points classified differently, each store using its own level
       thresholds; ``class_diff_common``: the same with ``b``'s thresholds applied to both (what
-      the change of the values alone does); ``median_abs_dlog10``: median of
-      ``|log10 X_a - log10 X_b|``.
+      the change of the values alone does); ``median_abs_dlog10``, ``max_abs_dlog10``: median
+      and largest ``|log10 X_a - log10 X_b|``;
+    * ``max_rel_LD``: the largest ``|LD_a / LD_b - 1|`` of the group's points (the same on each
+      indicator's row).
 
     Parameters
     ----------
@@ -791,6 +793,8 @@ def compare_stores(a, b, indicators=INDICATORS, by=()):
         (g if isinstance(g, tuple) else (g,), lv, pts.merge(lv[key], on=key)) for g, lv in levels.groupby(by)]
     with np.errstate(divide="ignore", invalid="ignore"):
         for g, lv, pp in groups:
+            rel_ld = np.abs(pp["LD_a"].to_numpy(float) / pp["LD_b"].to_numpy(float) - 1.0)
+            max_rel_ld = float(np.nanmax(rel_ld)) if np.isfinite(rel_ld).any() else math.nan
             for x in indicators:
                 va, vb = np.log10(pp[f"{x}_a"].to_numpy(float)), np.log10(pp[f"{x}_b"].to_numpy(float))
                 ta = pp[f"log10_threshold_{x}_a"].to_numpy(float)
@@ -805,6 +809,8 @@ def compare_stores(a, b, indicators=INDICATORS, by=()):
                     "class_diff": int(np.sum(_chaotic(va, ta) != _chaotic(vb, tb))),
                     "class_diff_common": int(np.sum(_chaotic(va, tb) != _chaotic(vb, tb))),
                     "median_abs_dlog10": float(np.median(dlog[np.isfinite(dlog)])) if np.isfinite(dlog).any() else math.nan,
+                    "max_abs_dlog10": float(np.max(dlog[np.isfinite(dlog)])) if np.isfinite(dlog).any() else math.nan,
+                    "max_rel_LD": max_rel_ld,
                 })
     cols = [*key] + [f"{k}_{x}_{s}" for x in indicators for k in ("fraction", "modality") for s in "ab"]
     return pd.DataFrame(rows), levels[cols]

@@ -247,6 +247,7 @@ def test_compare_stores_finds_what_changed(reference, tmp_path):
     same, _ = S.compare_stores(reference, reference)
     assert (same[["modality_flips", "class_diff", "class_diff_common", "levels_diff_gt_0.05"]] == 0).all().all()
     assert (same["fraction_max_abs_diff"] == 0).all() and (same["median_abs_dlog10"] == 0).all()
+    assert (same["max_abs_dlog10"] == 0).all() and (same["max_rel_LD"] == 0).all()
     assert (same["points"] == len(LEVELS) * SETTINGS.n_points).all()
     # a copy in which one level's S values of all points grew 1000x and its summary was redone
     other = tmp_path / "other"
@@ -256,6 +257,7 @@ def test_compare_stores_finds_what_changed(reference, tmp_path):
     pts_file = pts_file.with_name(pts_file.name + ".parquet")
     pts = pd.read_parquet(pts_file)
     pts["S"] *= 1e3
+    pts.loc[pts.index[0], "LD"] *= 1.0 + 1e-6
     pts.to_parquet(pts_file)
     summ = S.read_levels(other)
     row = summ[summ.sigma == lv.sigma].copy()
@@ -269,6 +271,8 @@ def test_compare_stores_finds_what_changed(reference, tmp_path):
     assert d.loc["S", "modality_flips"] == 1 and d.loc["D", "modality_flips"] == 0
     assert d.loc["S", "fraction_max_abs_diff"] == pytest.approx(abs(1 - 2 * levels.fraction_S_a.iloc[1]))
     assert d.loc["S", "median_abs_dlog10"] == pytest.approx(1.5)  # half the points moved by 3 decades
+    assert d.loc["S", "max_abs_dlog10"] == pytest.approx(3.0) and d.loc["D", "max_abs_dlog10"] == 0
+    assert d["max_rel_LD"].to_numpy() == pytest.approx(1e-6, rel=1e-5)  # the one LD changed, on every row
     assert d.loc["D", "class_diff"] == d.loc["D", "class_diff_common"] == 0
     per = S.compare_stores(reference, other, indicators=["S"], by=["sigma"])[0].set_index("sigma")
     assert per.loc[lv.sigma, "modality_flips"] == 1 and per.loc[lv.sigma, "median_abs_dlog10"] == pytest.approx(3.0)
