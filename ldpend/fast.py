@@ -26,7 +26,11 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    :math:`|t - t_0|^p` cusp (any :math:`0 < p \le 1`).
 
 heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it);
-this mode uses ``min(rtol, atol)``.  The integration statistics report Taylor steps in place of
+this mode uses ``min(rtol, atol)``.  It sets only the Taylor order, ceil(1 - ln(tol) / 2)
+(:func:`taylor_order`; the step sizes follow from the Taylor coefficients), so all tolerances
+of one order give the same trajectory: order 11 from 2.1e-9 to 1.2e-8, where the LD of a
+regular orbit is within 1.3e-7 of converged on the benchmark's 16, and order 12 from 2.8e-10 to
+2.1e-9 (within 4.4e-9, for 8 % more time at tol 2e-9).  The integration statistics report Taylor steps in place of
 right-hand-side evaluations (``nfev``: steps, ``naccept``: steps, ``nreject``: 0; a Taylor step
 is never rejected).  Accuracy and cost against the paper's mode, SciPy and a converged reference:
 ``benchmarks/fast_ld.py``.
