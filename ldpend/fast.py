@@ -122,8 +122,9 @@ def resolution(tol):
 
 
 def taylor_order(tol):
-    """heyoka's Taylor order at tolerance ``tol``: ceil(1 - ln(tol) / 2), heyoka's own rule (a test
-    checks it against its integrators' ``order``, 60 tolerances from 1e-16 to 1e-6 matched)."""
+    """heyoka's Taylor order at tolerance ``tol``: ceil(1 - ln(tol) / 2), heyoka's own rule
+    (``tests/test_fast.py`` checks it against heyoka's integrators on both sides of the tolerances
+    where the order changes)."""
     return math.ceil(-math.log(tol) / 2 + 1)
 
 
