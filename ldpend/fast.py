@@ -71,7 +71,7 @@ PANEL_STEPS = 4.0
 #: so tolerances of the same order give the same trajectory.)  Chosen so that the quadrature's
 #: own error stays below the integration's, on the 16 regular orbits of ``benchmarks/fast_ld.py``
 #: (issue 3, session 9): the integration's error, measured with a fine quadrature, is at most
-#: 1.3e-7 at order 11, 3.4e-9 at order 12, 1.3e-9 at 13, 3.5e-11 at 14; the quadrature's own error
+#: 1.3e-7 at order 11, 3.4e-9 at order 12, 1.3e-9 at 13, 5.9e-11 at 15; the quadrature's own error
 #: (against the same trajectory with a fine quadrature) at most 3.5e-8 with panels of 4 steps and
 #: 6 nodes (5.2e-8 at order 12), 4.3e-9 with 3.5 steps and 6 nodes at order 12, 2.9e-9 with 3
 #: steps at order 13, 7e-11 with 2 steps and 8 nodes (``benchmarks/results/fast_ld_settings.txt``).
