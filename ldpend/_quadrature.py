@@ -550,11 +550,8 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
             xa = xb
             fa = fb
             da = db
-        if fa == 0.0:  # a zero at the last scan point
-            _task(fw, iw, nt, c, _KNOWN, xa, xa, 0.0, 0.0)
-            items[c, ni] = nt
-            ni += 1
-            nt += 1
+        if fa == 0.0:  # a zero at the last scan point (_scan_step's first case)
+            ni, nt, n_min = _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xa, fa, da)
         n_items[c] = ni
     _refine(coefs, nd, fw, iw, 0, nt)
     # The minima: P at the zero xc of P'.  If it has crossed zero, its two zeros (on each side of
