@@ -11,16 +11,18 @@ accuracy
     quadrature (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).  How we know it
     converged: a second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node Jacobi) and
     the paper's mode at rtol 1e-13 are printed beside it.
+holdout
+    The same on ``HOLDOUT``: regular orbits at eight other (alpha, sigma), none of them used to
+    choose the quadrature's resolution (they showed, in session 10 of issue 3, that fixed panels of
+    4 mean steps are too coarse where the step size varies tenfold along an orbit).
 cost
     Wall time per point (five trajectories) on one thread and integrator work: SciPy
     ``solve_ivp(DOP853)`` (one trajectory per (sigma, H0), NumPy right-hand side with the LD as
     a fifth equation, times five), the paper's mode (numba DOP853), the fast mode, and the two
     floors: the bare 4-D flow without LD by heyoka (same integrator and tolerance as the fast
     mode: the issue's floor) and by ldpend's DOP853; and the fast mode without its quadrature
-    (``dense_only``: heyoka's dense output at the quadrature nodes), which splits the fast mode's
-    time into integration, dense output and quadrature.  The ``_hyloop`` columns repeat the fast
-    mode and its ``dense_only`` with heyoka's own ``propagate_grid`` in place of
-    ``ldpend._heyoka_step``'s numba loop (``LDPEND_HEYOKA_LOOP=1``; the same results bit for bit).
+    (``dense_only``: the steps, the panels and the states at the quadrature nodes), which splits
+    the fast mode's time into integration, dense output and quadrature.
     The fast mode is also timed at tol 2e-9 (``TOL12``: Taylor order 12, where it meets the
     accuracy target; beside heyoka's floor at that tolerance) and 1e-10.
 settings
@@ -42,7 +44,7 @@ scale
     the two cores): the ratio of today's timings to the stored ones, and whether the points come out
     bitwise the same.
 
-Usage:  python benchmarks/fast_ld.py [--part accuracy|cost|settings|classification|scale|all] [--n-class 500]
+Usage:  python benchmarks/fast_ld.py [--part accuracy|holdout|cost|settings|classification|scale|all] [--n-class 500]
 Results: benchmarks/results/fast_ld_<part>.txt (and fast_ld_classification.png).
 No wall-clock time is asserted anywhere: this script only prints.
 """
@@ -86,6 +88,20 @@ POINTS = [
     (1.0, 8.0, 100.0, 1.9768, 1.2564), (1.0, 8.0, 100.0, 0.0371, -27.3745), (1.0, 8.0, 100.0, 1.5851, 4.7610),
     (1.0, 8.0, 100.0, 1.5952, 33.0471), (1.0, 8.0, 100.0, 0.0165, 28.5875),
 ]
+#: Regular orbits at eight other (alpha, sigma), none used to choose the quadrature's resolution
+#: before session 10 of issue 3 (a check that the accuracy claims carry over): per (alpha, sigma),
+#: H0 = H1 + f (H4 - H1) with f in (0.3, 0.5, 0.7, 1.5, 3), points drawn with
+#: sample_section(pend, H0, 24, seed=11), the first two classified regular by SALI (t_final = 3000).
+HOLDOUT = [
+    (0.25, 2.0, -0.7, 0.2549, -0.0009), (0.25, 2.0, -0.7, 0.2932, 0.5374),
+    (0.5, 8.0, 0.0, 1.2086, -2.9629), (0.5, 8.0, 0.0, 0.0981, -4.6361),
+    (2.0, 1.0, -2.0, 0.1695, -0.01), (2.0, 1.0, -2.0, 0.195, 5.9335),
+    (4.0, 0.5, 2.8, 0.8327, 0.4941), (4.0, 0.5, 2.8, 1.5128, 0.5371),
+    (0.0625, 4.0, 0.0, 0.4647, 0.1939), (0.0625, 4.0, 0.0, 2.9793, 0.0552),
+    (16.0, 16.0, -109.2, 0.1494, -1.7245), (16.0, 16.0, -109.2, 0.1718, 1022.5963),
+    (2.0, 0.25, 7.0, 1.1592, 0.2334), (2.0, 0.25, 7.0, 1.4674, -4.5672),
+    (0.5, 2.0, 12.5, 0.4647, 4.0624), (0.5, 2.0, 12.5, 3.0816, -2.8033),
+]
 REF = dict(panel_steps=1.0, n_nodes=12, n_jacobi=16)
 REF2 = dict(panel_steps=2.0, n_nodes=8, n_jacobi=12)
 
@@ -102,15 +118,15 @@ def _heyoka_version():
     return heyoka.__version__
 
 
-def groups():
-    df = pd.DataFrame(POINTS, columns=["alpha", "sigma", "H0", "theta1", "p1"])
+def groups(points=POINTS):
+    df = pd.DataFrame(points, columns=["alpha", "sigma", "H0", "theta1", "p1"])
     return df.groupby(["alpha", "sigma", "H0"], sort=False)
 
 
-def indicators(mode, rtol, quad=None):
+def indicators(mode, rtol, quad=None, points=POINTS):
     """chaos_indicators of every point, one (alpha, sigma, H0) group at a time, on one thread."""
     frames = []
-    for (alpha, sigma, energy), g in groups():
+    for (alpha, sigma, energy), g in groups(points):
         pend = L.DoublePendulum(alpha, sigma)
         t0 = time.perf_counter()
         if quad is None:
@@ -127,9 +143,9 @@ def indicators(mode, rtol, quad=None):
     return pd.concat(frames, ignore_index=True)
 
 
-def sali_labels():
+def sali_labels(points=POINTS):
     out = []
-    for (alpha, sigma, energy), g in groups():
+    for (alpha, sigma, energy), g in groups(points):
         pend = L.DoublePendulum(alpha, sigma)
         s = L.sali(pend, energy, g.theta1.to_numpy(), g.p1.to_numpy(), t_final=3000.0)
         out.extend(np.where(s["chaotic"], "chaotic", "regular"))
@@ -198,6 +214,39 @@ def part_accuracy():
     lines.append(f"fast@1e-8 median {np.median(t.fast8[ch]):.1e}, paper@1e-8 median {np.median(t.paper8[ch]):.1e}, "
                  f"ref2 median {np.median(t.ref2[ch]):.1e}\n")
     write("accuracy", lines)
+
+
+def part_holdout():
+    """The accuracy part's LD and indicator comparison on HOLDOUT: regular orbits at eight other
+    (alpha, sigma), none of them used to choose the quadrature's resolution (issue 3, session 10)."""
+    numba.set_num_threads(1)
+    label = sali_labels(HOLDOUT)
+    ref = indicators("fast", 1e-15, REF, HOLDOUT)
+    ref2 = indicators("fast", 1e-14, REF2, HOLDOUT)
+    runs = {(mode, rtol): indicators(mode, rtol, points=HOLDOUT)
+            for mode, rtol in (("paper", 1e-8), ("fast", 1e-8), ("fast", TOL12), ("fast", 1e-10))}
+    lines = [header("Holdout: LD and indicators of regular orbits at other (alpha, sigma) against the reference")]
+    lines.append(f"# reference and check as in fast_ld_accuracy.txt; split of base panels: fast.SPLIT = {fast.SPLIT}\n")
+    rows = []
+    for i, (alpha, sigma, energy, theta1, p1) in enumerate(HOLDOUT):
+        r = {"point": f"a={alpha:g} s={sigma:g} H0={energy:g} ({theta1}, {p1})", "SALI": label[i],
+             "LD_ref": ref.LD[i], "ref2": abs(ref2.LD[i] / ref.LD[i] - 1)}
+        for (mode, rtol), df in runs.items():
+            r[_column(mode, rtol)] = abs(df.LD[i] / ref.LD[i] - 1)
+        for (mode, rtol), df in list(runs.items())[1:3]:
+            r[f"worst_DRCS_{_column(mode, rtol)}"] = max(np.exp(abs(np.log(df[k][i] / ref[k][i]))) for k in INDICATORS)
+        rows.append(r)
+    t = pd.DataFrame(rows)
+    pd.set_option("display.width", 250)
+    lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.2e}" if abs(x) < 100 else f"{x:.6f}") + "\n")
+    reg = label == "regular"
+    lines.append(f"\nregular orbits ({reg.sum()} of {len(HOLDOUT)}): max LD error ref2 {t.ref2[reg].max():.1e}, paper@1e-8 "
+                 f"{t.paper8[reg].max():.1e}, fast@1e-8 {t.fast8[reg].max():.1e}, fast@2e-9 {t['fast2e-9'][reg].max():.1e}, "
+                 f"fast@1e-10 {t.fast10[reg].max():.1e}; within 1e-8: fast@1e-8 {(t.fast8[reg] < 1e-8).sum()}, "
+                 f"fast@2e-9 {(t['fast2e-9'][reg] < 1e-8).sum()}, fast@1e-10 {(t.fast10[reg] < 1e-8).sum()}; worst "
+                 f"indicator factor fast@1e-8 {t.worst_DRCS_fast8[reg].max():.3g}, fast@2e-9 "
+                 f"{t['worst_DRCS_fast2e-9'][reg].max():.3g}\n")
+    write("holdout", lines)
 
 
 def scipy_trajectory(pend, state, rtol=1e-8):
@@ -293,15 +342,6 @@ def without_quadrature():
         fast._SKIP_QUADRATURE = False
 
 
-def heyoka_loop():
-    """The fast mode with heyoka's own ``propagate_grid`` in place of ``ldpend._heyoka_step``'s
-    numba loop around heyoka's compiled step (the same states bit for bit; the loop's gain)."""
-    import os
-    from unittest import mock
-
-    return mock.patch.dict(os.environ, {"LDPEND_HEYOKA_LOOP": "1"})
-
-
 def part_cost():
     numba.set_num_threads(1)
     rtol = 1e-8
@@ -314,22 +354,17 @@ def part_cost():
         pend = L.DoublePendulum(alpha, sigma)
         states = np.concatenate([five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)])
         npts = len(g)
-        def fast_variant(rtol_, dense_only=False, hyloop=False):
+        def fast_variant(rtol_, dense_only=False):
             def run():
-                with contextlib.ExitStack() as stack:
-                    if dense_only:
-                        stack.enter_context(without_quadrature())
-                    if hyloop:
-                        stack.enter_context(heyoka_loop())
+                with without_quadrature() if dense_only else contextlib.nullcontext():
                     return _timed(integrate_ld, pend, states, "fast", rtol_)
             return run
 
         (t_paper, _, st_paper, _), (t_fast, _, st_fast, _), (t_hy, steps_hy) = interleaved_best([
             lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
             lambda: heyoka_floor(pend, states, rtol)])
-        (t_fast10, *_), (t_dense, *_), (t_loop, *_), (t_dense_loop, *_), (t_dop, nfev_dop) = interleaved_best([
-            fast_variant(1e-10), fast_variant(rtol, dense_only=True), fast_variant(rtol, hyloop=True),
-            fast_variant(rtol, dense_only=True, hyloop=True), lambda: dop853_floor(pend, states, rtol)])
+        (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop) = interleaved_best([
+            fast_variant(1e-10), fast_variant(rtol, dense_only=True), lambda: dop853_floor(pend, states, rtol)])
         # Taylor order 12 (the first tolerance below order 11's range), its own floor beside it
         (t_fast12, *_), (t_hy12, _) = interleaved_best([fast_variant(TOL12), lambda: heyoka_floor(pend, states, TOL12)])
         t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
@@ -339,7 +374,6 @@ def part_cost():
             "scipy_ms": 1e3 * t_sp * per, "paper_ms": 1e3 * t_paper / npts, "fast_ms": 1e3 * t_fast / npts,
             "fast_2e-9_ms": 1e3 * t_fast12 / npts, "floor_heyoka_2e-9_ms": 1e3 * t_hy12 / npts,
             "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
-            "fast_hyloop_ms": 1e3 * t_loop / npts, "dense_only_hyloop_ms": 1e3 * t_dense_loop / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
             "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
             "nfev_scipy": nfev_sp, "nfev_paper": st_paper[:, 1].mean(), "steps_fast": st_fast[:, 1].mean(),
@@ -354,7 +388,7 @@ def part_cost():
              "floor_heyoka_2e-9_ms", "fast_1e-10_ms"]].mul(t.points, axis=0).sum()
     n = t.points.sum()
     lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
-                 f"per point, its dense output at the quadrature nodes and the code around it "
+                 f"per point, the panels and the states at the quadrature nodes (on the steps' Taylor polynomials) "
                  f"{(tot.dense_only_ms - tot.floor_heyoka_ms) / n:.3g} ms (dense_only = fast mode without its "
                  f"quadrature: {tot.dense_only_ms / tot.floor_heyoka_ms:.2f}x the bare flow), the quadrature "
                  f"{(tot.fast_ms - tot.dense_only_ms) / n:.3g} ms\n")
@@ -376,8 +410,7 @@ def part_cost():
 
 
 #: Candidate resolutions of the settings part (panel width in Taylor steps, nodes, Jacobi nodes).
-SETTINGS = [(4.0, 6, 8), (4.0, 6, 6), (3.5, 6, 8), (3.0, 6, 8), (4.0, 7, 8), (2.0, 6, 8), (3.0, 7, 8), (2.0, 8, 8),
-            (6.0, 8, 8)]
+SETTINGS = [(6.0, 6, 8), (5.0, 6, 8), (4.0, 6, 8), (3.5, 6, 8), (3.0, 6, 8), (2.0, 6, 8), (2.0, 8, 8)]
 #: One tolerance per Taylor order 11, 12, 13, 15 (heyoka's tolerance sets only the order).
 SETTINGS_TOLS = (1e-8, 2e-9, 1e-10, 1e-12)
 
@@ -388,15 +421,17 @@ def part_settings():
     that same trajectory with the fine quadrature), the total error and the cost per point.  This
     is where ``fast.RESOLUTION`` comes from."""
     numba.set_num_threads(1)
-    label = sali_labels()
+    points = [POINTS[i] for i in np.flatnonzero(sali_labels() == "regular")] + HOLDOUT
+    n_bench = len(points) - len(HOLDOUT)
     cases = []
-    for i in np.flatnonzero(label == "regular"):
-        alpha, sigma, energy, theta1, p1 = POINTS[i]
+    for alpha, sigma, energy, theta1, p1 in points:
         pend = L.DoublePendulum(alpha, sigma)
         states = five_states(pend, energy, theta1, p1)
         cases.append((pend, states, fast.reference_ld(pend, states[:1])[0]))
     lines = [header("Quadrature resolution by tolerance: the integration's and the quadrature's error, cost")]
-    lines.append(f"# {len(cases)} regular points (SALI); errors: the centre's LD, relative. integration: fast mode with "
+    lines.append(f"# {len(cases)} regular points (SALI): the {n_bench} of POINTS and the {len(HOLDOUT)} of HOLDOUT (the "
+                 f"_holdout columns: their maximum alone); split of base panels: fast.SPLIT = {fast.SPLIT}; "
+                 "errors: the centre's LD, relative. integration: fast mode with "
                  f"the fine quadrature {REF} against ldpend.fast.reference_ld; quadrature: against the same "
                  "trajectory with the fine quadrature; total: against reference_ld. ms_per_point: five trajectories, "
                  "one thread, best of 3. default: the resolution fast.RESOLUTION picks at that tolerance.\n")
@@ -407,8 +442,9 @@ def part_settings():
                              for pend, states, _ in cases])
         ref = np.array([c[2] for c in cases])
         integ = np.abs(fine / ref - 1)
-        lines.append(f"tol {tol:g} (Taylor order {fast.taylor_order(tol)}): integration error max {integ.max():.2e}, "
-                     f"median {np.median(integ):.2e}\n")
+        lines.append(f"tol {tol:g} (Taylor order {fast.taylor_order(tol)}): integration error max {integ.max():.2e} "
+                     f"(POINTS {integ[:n_bench].max():.2e}, HOLDOUT {integ[n_bench:].max():.2e}), median "
+                     f"{np.median(integ):.2e}\n")
         for panel_steps, n_nodes, n_jacobi in SETTINGS:
             with fast.quadrature(panel_steps, n_nodes, n_jacobi):
                 t, ld = 0.0, []
@@ -423,7 +459,9 @@ def part_settings():
                          "n_jacobi": n_jacobi,
                          "default": "*" if fast.resolution(tol) == (panel_steps, n_nodes, n_jacobi) else "",
                          "ms_per_point": 1e3 * t / len(cases), "integration_max": integ.max(), "quadrature_max": quad.max(),
-                         "quadrature_median": np.median(quad), "total_max": total.max(), "total_median": np.median(total),
+                         "quadrature_max_holdout": quad[n_bench:].max(), "quadrature_median": np.median(quad),
+                         "total_max": total.max(), "total_max_holdout": total[n_bench:].max(),
+                         "total_median": np.median(total),
                          "below_1e-8": f"{(total < 1e-8).sum()}/{len(total)}"})
     t = pd.DataFrame(rows)
     lines.append("\n" + t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
@@ -586,12 +624,14 @@ def write(part, lines):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["accuracy", "cost", "settings", "classification", "scale", "all"],
+    ap.add_argument("--part", choices=["accuracy", "holdout", "cost", "settings", "classification", "scale", "all"],
                     default="all")
     ap.add_argument("--n-class", type=int, default=500, help="points per ensemble of the classification part")
     args = ap.parse_args()
     if args.part in ("accuracy", "all"):
         part_accuracy()
+    if args.part in ("holdout", "all"):
+        part_holdout()
     if args.part in ("cost", "all"):
         part_cost()
     if args.part in ("settings", "all"):

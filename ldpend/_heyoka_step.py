@@ -1,4 +1,4 @@
-r"""heyoka's own compiled Taylor step, driven from numba: the fast mode's dense output without Python.
+r"""heyoka's own compiled Taylor step, driven from numba: the fast mode's steps without Python.
 
 heyoka compiles, for each integrator, two LLVM functions:
 
@@ -8,24 +8,25 @@ heyoka compiles, for each integrator, two LLVM functions:
 * ``d_out_f(out, tc, h)``: the Taylor polynomials of the last step evaluated at ``h[i]`` from its
   start.
 
-heyoka.py calls them from C++ loops (``propagate_grid`` and the like), and charges some 330 ns per
-grid point per batch for the bookkeeping around them (measured in issue 3: the dense output at
-the fast mode's quadrature nodes cost 2.2 times the bare flow).  heyoka.py exposes each
-integrator's compiled object code (``llvm_state.object_code``).  Here that object code is loaded
-into an llvmlite MCJIT engine (llvmlite is numba's LLVM binding, already a dependency), the
-addresses of the two functions are looked up, and :func:`propagate_grid` (a numba kernel)
-re-implements heyoka's batch ``propagate_grid`` around them: the same steps, the same
-double-length time keeping (Knuth's two-sum and Dekker's fast two-sum), the same step limits at
-the grid's end, and the same dense-output times.  Its results are **bitwise those of
-heyoka's** ``propagate_grid`` (checked by :func:`compiled_functions` on every load, and by
-``tests/test_fast_ld.py``); only the bookkeeping is cheaper.
+heyoka.py calls them from C++ loops (``propagate_until``, ``propagate_grid`` and the like).
+heyoka.py exposes each integrator's compiled object code (``llvm_state.object_code``).  Here that
+object code is loaded into an llvmlite MCJIT engine (llvmlite is numba's LLVM binding, already a
+dependency) and the addresses of the two functions are looked up (:func:`compiled_functions`,
+which checks one step and one dense output bit for bit against heyoka's own on every load), so
+that a numba kernel can take the steps itself: :func:`propagate_until` re-implements heyoka's
+batch ``propagate_until`` around the step (the same steps, the same double-length time keeping:
+Knuth's two-sum and Dekker's fast two-sum, the same step limit at the end), and the fast mode's
+kernel (:func:`ldpend.fast._run_batch`) does the same while it walks its quadrature panels, on
+each step's Taylor coefficients.  (Until session 10 of issue 3 a numba re-implementation of
+heyoka's ``propagate_grid`` gave the states at the quadrature nodes, bitwise those of heyoka's.)
 
 It differs from heyoka's in one respect only, on failure: a lane whose state turns non-finite stops
 alone (heyoka stops the whole batch), so a lane's result never depends on the other lanes.
 
 If anything is missing (no object code, no symbol, a heyoka whose step has another signature: the
 self-check of :func:`compiled_functions` fails), :func:`compiled_functions` returns None and the fast
-mode calls heyoka's ``propagate_grid`` as before, with the same results.
+mode calls heyoka's own ``step`` through a C callback instead (``ldpend.fast._python_step``), with
+the same results.
 
 References: F. Biscani and D. Izzo, MNRAS 504 (2021) 2614 (heyoka); D. E. Knuth, TAOCP vol. 2,
 4.2.2 (two-sum); T. J. Dekker, Numer. Math. 18 (1971) 224 (fast two-sum).
@@ -45,7 +46,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["compiled_functions", "propagate_grid", "OK", "STEP_LIMIT", "NOT_FINITE"]
+__all__ = ["compiled_functions", "propagate_until", "OK", "STEP_LIMIT", "NOT_FINITE"]
 
 #: Lane status codes of :func:`propagate_grid` (sticky across calls).
 OK, STEP_LIMIT, NOT_FINITE = 0, 1, 2
@@ -225,22 +226,6 @@ def _step(step_f, state, pars, thi, tlo, last_h, tc, h, limit, ok):
             ok[i] = False
 
 
-@nb.njit(cache=True)
-def _fill_nan(out, g0, g1, lane):
-    for g in range(g0, g1):
-        for v in range(out.shape[1]):
-            out[g, v, lane] = np.nan
-
-
-@nb.njit(cache=True, inline="always")
-def _left(nxt, n):
-    """Whether some lane has grid points left."""
-    for i in range(nxt.size):
-        if nxt[i] < n:
-            return True
-    return False
-
-
 @nb.njit(cache=True, nogil=True)
 def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps, status, steps):
     """heyoka's batch ``propagate_until(t_end)`` (no events, no callback, no step-size cap) in numba.
@@ -285,110 +270,3 @@ def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps,
     for i in range(lanes):
         if not ok[i] and status[i] == OK:
             status[i] = NOT_FINITE
-
-
-@nb.njit(cache=True, nogil=True)
-def propagate_grid(step_f, d_out_f, grid, state, pars, thi, tlo, last_h, tc, out, max_steps, status, steps):
-    """heyoka's batch ``propagate_grid`` (no events, no callback, no step-size cap) in numba.
-
-    ``grid`` (n, lanes): each lane's times, starting at its current time ``thi`` (+ ``tlo``).
-    ``state``, ``thi``, ``tlo``, ``last_h``, ``tc``, ``status``, ``steps`` and ``max_steps`` as in
-    :func:`propagate_until`; ``out`` (at least n rows, dim, lanes) receives the states at the grid
-    times in its first n rows (NaN from a lane's failure on).
-    """
-    n, lanes = grid.shape
-    dim = state.shape[0]
-    if out.shape[0] < n or out.shape[1] != dim or out.shape[2] != lanes or tc.shape[2] != lanes:
-        raise ValueError("propagate_grid: array shapes do not match the grid")
-    h = np.empty(2 * lanes)
-    limit = np.empty(lanes)
-    rem_hi = np.empty(lanes)
-    rem_lo = np.empty(lanes)
-    # As heyoka: first propagate_until(grid[0]) (writing the Taylor coefficients; its steps are not
-    # counted).  After a previous call this is one step of length ~0: the double-length time is
-    # not exactly the grid's value.
-    propagate_until(step_f, grid[0], state, pars, thi, tlo, last_h, tc, max_steps, status,
-                    np.zeros(lanes, dtype=np.int64))
-    ok = status == OK  # propagate_until flagged the lanes that failed
-    nxt = np.empty(lanes, dtype=np.int64)  # each lane's next grid index
-    for i in range(lanes):
-        if not ok[i]:
-            _fill_nan(out, 0, n, i)
-            nxt[i] = n
-            continue
-        for v in range(dim):
-            out[0, v, i] = state[v, i]
-        nxt[i] = 1
-        rem_hi[i], rem_lo[i] = _dadd(grid[n - 1, i], 0.0, -thi[i], -tlo[i])
-    avail = np.empty(lanes, dtype=np.bool_)
-    d_time = np.zeros(lanes)
-    d_out = np.empty((dim, lanes))
-    s_h = np.empty(lanes)  # start of the last step (double length; heyoka: time - last_h)
-    s_l = np.empty(lanes)
-    t0h = np.empty(lanes)  # its span [t0, t1]
-    t0l = np.empty(lanes)
-    t1h = np.empty(lanes)
-    t1l = np.empty(lanes)
-    it = 0
-    while _left(nxt, n):
-        for i in range(lanes):
-            s_h[i], s_l[i] = _dadd(thi[i], tlo[i], -last_h[i], -0.0)
-            if _dless(s_h[i], s_l[i], thi[i], tlo[i], False):
-                t0h[i], t0l[i], t1h[i], t1l[i] = s_h[i], s_l[i], thi[i], tlo[i]
-            else:
-                t0h[i], t0l[i], t1h[i], t1l[i] = thi[i], tlo[i], s_h[i], s_l[i]
-            avail[i] = True
-        # Dense output at every grid time inside the last step (all remaining ones once a lane
-        # has reached the grid's end), all lanes at a time.
-        while True:
-            count = 0
-            for i in range(lanes):
-                g = nxt[i]
-                if avail[i] and g < n:
-                    x = grid[g, i]
-                    avail[i] = ((_dless(t0h[i], t0l[i], x, 0.0, True) and _dless(x, 0.0, t1h[i], t1l[i], True))
-                                or (rem_hi[i] == 0.0 and rem_lo[i] == 0.0))
-                    count += avail[i]
-                    d_time[i] = _dadd(x, 0.0, -s_h[i], -s_l[i])[0]
-                else:
-                    avail[i] = False
-            if count == 0:
-                break
-            _call3(d_out_f, d_out.ctypes.data, tc.ctypes.data, d_time.ctypes.data)
-            for i in range(lanes):
-                if avail[i]:
-                    g = nxt[i]
-                    for v in range(dim):
-                        out[g, v, i] = d_out[v, i]
-                    nxt[i] = g + 1
-            if not _left(nxt, n):
-                break
-        if not _left(nxt, n):
-            break
-        if it == max_steps:
-            for i in range(lanes):
-                if nxt[i] < n:
-                    status[i] = STEP_LIMIT
-                    ok[i] = False
-                    _fill_nan(out, nxt[i], n, i)
-                    nxt[i] = n
-            break
-        for i in range(lanes):
-            limit[i] = rem_hi[i] if ok[i] else 0.0
-        _step(step_f, state, pars, thi, tlo, last_h, tc, h, limit, ok)
-        for i in range(lanes):
-            if not ok[i]:
-                if status[i] == OK:
-                    status[i] = NOT_FINITE
-                _fill_nan(out, nxt[i], n, i)
-                nxt[i] = n
-                rem_hi[i] = 0.0
-                rem_lo[i] = 0.0
-                continue
-            steps[i] += h[i] != 0.0
-            if h[i] == rem_hi[i]:
-                rem_hi[i] = 0.0
-                rem_lo[i] = 0.0
-            else:
-                rem_hi[i], rem_lo[i] = _dadd(grid[n - 1, i], 0.0, -thi[i], -tlo[i])
-        it += 1

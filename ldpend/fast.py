@@ -11,14 +11,17 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    does not loosen as the angles wind (the same right-hand side as
    :func:`ldpend.model.rhs_kernel`, with :math:`\Delta\theta` from the angle-difference formulas).
    The step control sees only the flow, never the LD.
-2. **The integrand is sampled exactly**: the time axis is cut into panels of ``panel_steps``
-   mean Taylor steps (estimated on ``[0, 10]``), and heyoka's dense output (the Taylor
-   polynomial of each step) gives the state at the ``n_nodes`` Gauss--Legendre nodes of every
-   panel; the vector field is evaluated there.  The resolution follows the tolerance
-   (:data:`RESOLUTION`, :func:`resolution`), so that the quadrature's error stays below the
-   integration's.  The steps and the dense output are heyoka's own
-   compiled functions, called from a numba loop (:mod:`ldpend._heyoka_step`: bitwise heyoka's
-   ``propagate_grid``, without its per-point bookkeeping; heyoka's loop is the fallback).
+2. **The integrand is sampled exactly**: the time axis is cut into base panels of ``panel_steps``
+   mean Taylor steps (estimated on ``[0, 10]``), and a base panel where the steps are shorter
+   (the orbit's fast phases) is cut into equal sub-panels that hold at most :data:`SPLIT` times
+   as many steps (counted once the integration has passed the base panel: the Taylor
+   coefficients of the steps of a lane's open base panel are kept).  The state at the
+   ``n_nodes`` Gauss--Legendre nodes of every panel comes from the Taylor polynomial of the step
+   that holds the node; the vector field is evaluated there.  The resolution follows the
+   tolerance (:data:`RESOLUTION`, :func:`resolution`), so that the quadrature's error stays below
+   the integration's.  The steps are heyoka's own compiled function, called from the numba
+   kernel (:mod:`ldpend._heyoka_step`, :func:`_run_batch`: bitwise heyoka's steps; heyoka's own
+   ``step`` behind a C callback is the fallback).
 3. **The cusps are integrated, not stepped over**: :mod:`ldpend._quadrature` uses Gauss--Legendre
    where :math:`|f_i|^p` is analytic on the panel and, on panels where :math:`f_i` vanishes or
    nearly does, locates its zeros (and the minima where it nearly vanishes) on the interpolating
@@ -42,6 +45,7 @@ celestial mechanics, MNRAS 504 (2021) 2614.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import math
 import threading
 
@@ -62,20 +66,18 @@ BATCH = 4
 N_NODES = 6
 #: Nodes of the Gauss--Jacobi rules on the pieces of a careful panel (likewise).
 N_JACOBI = 8
-#: Panel width in mean Taylor steps, estimated on the first ``PILOT_TIME`` time units (likewise).
-PANEL_STEPS = 4.0
+#: Base panel width in mean Taylor steps, estimated on the first ``PILOT_TIME`` time units
+#: (likewise; a base panel with more steps than ``SPLIT * PANEL_STEPS`` is cut up, see :data:`SPLIT`).
+PANEL_STEPS = 5.0
 #: The quadrature's resolution by Taylor order: rows ``(max_order, panel_steps, n_nodes, n_jacobi)``;
 #: the first row with ``order <= max_order`` applies, ``order`` being heyoka's for the tolerance,
 #: ceil(1 - ln(tol) / 2): 11 for tol in [2.1e-9, 1.2e-8), 12 down to 2.8e-10, 13 down to 3.8e-11.
 #: (heyoka's tolerance sets only the order; the step size follows from the Taylor coefficients,
-#: so tolerances of the same order give the same trajectory.)  Chosen so that the quadrature's
-#: own error stays below the integration's, on the 16 regular orbits of ``benchmarks/fast_ld.py``
-#: (issue 3, session 9): the integration's error, measured with a fine quadrature, is at most
-#: 1.3e-7 at order 11, 3.4e-9 at order 12, 1.3e-9 at 13, 5.9e-11 at 15; the quadrature's own error
-#: (against the same trajectory with a fine quadrature) at most 3.5e-8 with panels of 4 steps and
-#: 6 nodes (5.2e-8 at order 12), 4.3e-9 with 3.5 steps and 6 nodes at order 12, 2.9e-9 with 3
-#: steps at order 13, 7e-11 with 2 steps and 8 nodes (``benchmarks/results/fast_ld_settings.txt``).
-#: (With 4 steps and 6 nodes at every order, the LD stopped converging: 1.9e-8 at tol 1e-12.)
+#: so tolerances of the same order give the same trajectory.)  Chosen, as the cheapest rows that
+#: keep the quadrature's own error below the integration's, on the 32 regular orbits of
+#: ``benchmarks/fast_ld.py`` (its POINTS and HOLDOUT; issue 3, session 10, base panels cut by
+#: :data:`SPLIT`): ``benchmarks/results/fast_ld_settings.txt``.  (Session 9 chose 4 steps at order
+#: 11 on POINTS alone, without the cut; HOLDOUT then showed quadrature errors of 8e-7.)
 RESOLUTION = ((11, PANEL_STEPS, N_NODES, N_JACOBI), (12, 3.5, 6, 8), (13, 3.0, 6, 8), (10**9, 2.0, 8, 8))
 _override = {}  # set by quadrature()
 #: Panel counts are rounded up to a multiple of this (see :func:`_batch`).
@@ -84,8 +86,6 @@ PANEL_QUANTUM = 64
 PILOT_TIME = 10.0
 #: A panel is integrated by the plain rule only if min |f_i| >= KAPPA max |f_i| on its nodes.
 KAPPA = 0.5
-#: Panels per call of the dense output (bounds the memory of one batch to a few MB).
-PANELS_PER_CHUNK = 2048
 #: Skip the quadrature (the LD comes out 0): only for benchmarks/fast_ld.py's split of the cost.
 _SKIP_QUADRATURE = False
 
@@ -225,28 +225,51 @@ def _node_fields(st, g0, n_nodes, alpha, beta, scales, fv, dfv):
             dfv[3, m, j] = (kd - c2 * v) * scale
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld):
-    """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of lane ``j``.
+@nb.njit(cache=True)
+def _panel_grid(pilot_steps, tau, t_pilot, panel_steps, quantum):
+    """Each lane's panel count (``panel_steps`` mean Taylor steps of its pilot per panel, rounded up
+    to a multiple of ``quantum``), panel width and half-width."""
+    n_panels = np.empty(pilot_steps.size, dtype=np.int64)
+    for j in range(pilot_steps.size):
+        n = math.ceil(tau * max(1.0, float(pilot_steps[j])) / (panel_steps * t_pilot) / quantum)
+        n_panels[j] = max(n, 1) * quantum
+    widths = tau / n_panels
+    return n_panels, widths, 0.5 * widths
 
-    ``st`` has shape ((k1 - k0) * n_nodes, 6, B): the states at the nodes of those panels.  Per
-    panel: the field at the nodes for all lanes at once; the plain rule on each component that
-    passes the test; the careful quadrature (:func:`ldpend._quadrature.careful_batch`) on all the
-    others of the panel together.  Each lane's sum runs over its panels in order, then over the
-    components, so its result does not depend on the other lanes.
+
+# --- adaptive panels: the steps of each base panel decide how finely it is cut -------------------
+
+#: A base panel is cut into ``m`` equal sub-panels, ``m`` the smallest integer for which each holds
+#: at most ``SPLIT * panel_steps`` of the lane's Taylor steps (counted over the base panel,
+#: fractionally: a step half inside counts one half), and at most ``M_MAX``.  Without it (issue 3,
+#: session 10), orbits whose step size varies 10-fold along the orbit (alpha = 2, sigma = 1/4) had
+#: quadrature errors of 3e-7 to 8e-7 at every tolerance: panels of 4 *mean* steps held 15 steps in
+#: their fast phases.
+SPLIT = 1.5
+M_MAX = 64
+#: Sub-panels queued per lane before the quadrature runs (rows of one :func:`_panels` call).
+_QROWS = 64
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work):
+    """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of column ``j`` (``work``:
+    :func:`_panel_work`).
+
+    ``st`` has shape ((k1 - k0) * n_nodes, 6, columns): the states at the nodes of those panels
+    (``halves[k - k0, j]``: the half-width of panel k of column j).  Per panel: the field at the
+    nodes for all columns at once; the plain rule on each component that passes the test; the
+    careful quadrature (:func:`ldpend._quadrature.careful_batch`) on all the others of the panel
+    together.  Each column's panels are added to ``ld[j]`` one at a time, in order, each as the sum
+    over its components, so its result depends neither on the other columns nor on how its panels
+    are split between calls.
     """
+    fv, dfv, datas, ws, plain, which = work
     lanes = ld.size
-    fv = np.empty((4, n_nodes, lanes))
-    dfv = np.empty((4, n_nodes, lanes))
-    datas = np.empty((4 * lanes, 2 * n_nodes))
-    ws = _q.workspace(4 * lanes, 2 * n_nodes, n_nodes, tx.shape[1])
     results = ws[-1]
-    plain = np.empty((4, lanes))
-    which = np.empty((4, lanes), dtype=np.int64)  # the careful call of (i, j), -1 for the plain rule
-    acc = np.zeros(lanes)
     for k in range(k0, k1):
         g0 = (k - k0) * n_nodes
-        _node_fields(st, g0, n_nodes, alpha, beta, halves, fv, dfv)
+        _node_fields(st, g0, n_nodes, alpha, beta, halves[k - k0], fv, dfv)
         nc = 0
         for j in range(lanes):
             if k >= n_panels[j]:
@@ -282,62 +305,76 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
         for j in range(lanes):
             if k >= n_panels[j]:
                 continue
-            half = halves[j]
-            a_j = acc[j]
+            half = halves[k - k0, j]
+            a_j = 0.0
             for i in range(4):
                 c = which[i, j]
                 a_j += half * (results[c] if c >= 0 else plain[i, j])
-            acc[j] = a_j
-    for j in range(lanes):
-        ld[j] += acc[j]
+            ld[j] += a_j
 
 
 @nb.njit(cache=True)
-def _panel_grid(pilot_steps, tau, t_pilot, panel_steps, quantum):
-    """Each lane's panel count (``panel_steps`` mean Taylor steps of its pilot per panel, rounded up
-    to a multiple of ``quantum``), panel width and half-width."""
-    n_panels = np.empty(pilot_steps.size, dtype=np.int64)
-    for j in range(pilot_steps.size):
-        n = math.ceil(tau * max(1.0, float(pilot_steps[j])) / (panel_steps * t_pilot) / quantum)
-        n_panels[j] = max(n, 1) * quantum
-    widths = tau / n_panels
-    return n_panels, widths, 0.5 * widths
+def _panel_work(lanes, n_nodes, n_jacobi):
+    """Work arrays of :func:`_panels` for ``lanes`` columns."""
+    return (np.empty((4, n_nodes, lanes)), np.empty((4, n_nodes, lanes)), np.empty((4 * lanes, 2 * n_nodes)),
+            _q.workspace(4 * lanes, 2 * n_nodes, n_nodes, n_jacobi), np.empty((4, lanes)),
+            np.empty((4, lanes), dtype=np.int64))
+
+
+@nb.njit(cache=True)
+def _ring_new(slots, order, lanes):
+    """Storage for the last ``slots`` steps of a batch: Taylor coefficients (each slot laid out as the
+    compiled step writes them, ``[variable, order, lane]``), start time (double length), end time."""
+    return (np.zeros((slots, 6, order + 1, lanes)), np.empty((slots, lanes)), np.empty((slots, lanes)),
+            np.empty((slots, lanes)))
+
+
+@nb.njit(cache=True)
+def _ring_grow(tcb, sth, stl, ste, first, s):
+    """The ring with twice the slots, steps ``first <= q < s`` kept (at their new positions)."""
+    old = tcb.shape[0]
+    new = _ring_new(2 * old, tcb.shape[2] - 1, tcb.shape[3])
+    for q in range(first, s):
+        new[0][q % (2 * old)] = tcb[q % old]
+        new[1][q % (2 * old)] = sth[q % old]
+        new[2][q % (2 * old)] = stl[q % old]
+        new[3][q % (2 * old)] = ste[q % old]
+    return new
+
+
+@nb.njit(cache=True)
+def _queue_new(lanes, n_nodes, n_jacobi, n_active):
+    """Per lane: current base panel, its step count so far, the index of its first step, finished
+    (padding lanes from the start), LD, reached tau in this step; the queue of sub-panels waiting
+    for the quadrature (per lane, up to ``_QROWS``: node states, half-widths, count), and the work
+    arrays of :func:`_panels`."""
+    fin = np.zeros(lanes, dtype=np.bool_)
+    fin[n_active:] = True
+    return (np.zeros(lanes, dtype=np.int64), np.zeros(lanes), np.zeros(lanes, dtype=np.int64), fin, np.zeros(lanes),
+            np.zeros(lanes, dtype=np.bool_), np.empty((_QROWS * n_nodes, 6, lanes)), np.empty((_QROWS, lanes)),
+            np.zeros(lanes, dtype=np.int64), _panel_work(lanes, n_nodes, n_jacobi))
 
 
 @nb.njit(cache=True, nogil=True)
-def _grid_rows(rows, r_first, n_panels, widths, halves, xn, tau):
-    """Rows ``r_first, r_first + 1, ...`` of the lanes' time grids (see :func:`_batch`) into ``rows``.
+def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
+               tx, tw, p, alpha, beta, kappa, with_quadrature, n_active):
+    """The LD, final state, status and step count of each lane of one batch, by heyoka's step at
+    address ``step_f`` (:mod:`ldpend._heyoka_step`).
 
-    Row 0 is 0; row R of lane j is node R - 1 of its panel grid while R < 1 + n_j * n_nodes, then
-    tau, then the nodes past tau (node q of lane j: panel q // n_nodes, node q % n_nodes, at
-    ``k w_j + (w_j / 2) (x_m + 1)``).
-    """
-    nn = xn.size
-    for r in range(rows.shape[0]):
-        big_r = r_first + r
-        for j in range(rows.shape[1]):
-            tau_row = 1 + n_panels[j] * nn
-            if big_r == 0:
-                rows[r, j] = 0.0
-                continue
-            if big_r == tau_row:
-                rows[r, j] = tau
-                continue
-            q = big_r - 1 if big_r < tau_row else big_r - 2
-            k = q // nn
-            rows[r, j] = k * widths[j] + halves[j] * (xn[q - k * nn] + 1.0)
-
-
-@nb.njit(cache=True, nogil=True)
-def _run_batch(step_f, d_out_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, panels_per_chunk,
-               max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active):
-    """:func:`_batch` for heyoka's compiled step (:mod:`ldpend._heyoka_step`): pilot, grids, steps,
-    dense output and quadrature in one kernel, with the same arithmetic in the same order as the
-    Python path around heyoka's own loop (so bitwise the same LD, state, status and steps).
+    The pilot (``t_pilot``) sets each lane's base panels (:func:`_panel_grid`).  Then one step of
+    all lanes at a time: each lane's step is recorded in a ring of the last steps (Taylor
+    coefficients, start and end times); every base panel it completes is cut into ``m = ceil(steps /
+    split_steps)`` equal sub-panels (``steps``: the lane's Taylor steps inside the base panel,
+    counted fractionally, a step half inside counting one half; at most ``M_MAX``), and these go to
+    the lane's quadrature queue with the states at their nodes, evaluated on the Taylor polynomial of
+    the step that holds each node; when a lane's queue is full, every lane's queue goes to the
+    quadrature (:func:`_panels`: each lane's sub-panels added to its LD one at a time, in order,
+    so that its LD does not depend on the other lanes).  (One function, without inlined helpers: numba counts references to
+    every array an inlined helper takes, at every step, which cost a third of the time.)
     ``with_quadrature=False`` skips the quadrature (for the benchmark's split of the cost).  Only
-    the first ``n_active`` lanes get a quadrature (the others pad the batch: their LD stays 0)."""
+    the first ``n_active`` lanes get panels and a quadrature (the others pad the batch: their LD
+    stays 0)."""
     dim, lanes = y0.shape
-    nn = xn.size
     state = y0.copy()
     thi = np.zeros(lanes)
     tlo = np.zeros(lanes)
@@ -345,42 +382,135 @@ def _run_batch(step_f, d_out_f, y0, pars, order, tau, t_pilot, panel_steps, quan
     tc = np.zeros((dim, order + 1, lanes))
     status = np.zeros(lanes, dtype=np.int64)
     pilot = np.zeros(lanes, dtype=np.int64)
-    _hs.propagate_until(step_f, np.full(lanes, t_pilot), state, pars, thi, tlo, last_h, tc, max_steps,
-                        status, pilot)
-    n_panels, widths, halves = _panel_grid(pilot, tau, t_pilot, panel_steps, quantum)
-    n_max = n_panels.max()
-    n_rows = 1 + n_max * nn + 1
+    _hs.propagate_until(step_f, np.full(lanes, t_pilot), state, pars, thi, tlo, last_h, tc, max_steps, status, pilot)
+    n_panels, widths, _ = _panel_grid(pilot, tau, t_pilot, panel_steps, quantum)
+    status[:] = _hs.OK
     state[:] = y0
     thi[:] = 0.0
     tlo[:] = 0.0
     last_h[:] = 0.0
-    status[:] = _hs.OK
     steps = np.zeros(lanes, dtype=np.int64)
-    ld = np.zeros(lanes)
     final = np.full((dim, lanes), np.nan)
-    size = min(n_rows, panels_per_chunk * nn + 2)
-    grid = np.empty((size, lanes))
-    out = np.empty((size, dim, lanes))
-    for k0 in range(0, n_max, panels_per_chunk):
-        k1 = min(n_max, k0 + panels_per_chunk)
-        r0 = 1 + k0 * nn
-        r1 = 1 + k1 * nn if k1 < n_max else n_rows
-        g = grid[:r1 - r0 + 1]
-        _grid_rows(g, r0 - 1, n_panels, widths, halves, xn, tau)
-        _hs.propagate_grid(step_f, d_out_f, g, state, pars, thi, tlo, last_h, tc, out, max_steps, status, steps)
-        failed = 0
+    k, nu, pslot, fin, ld, last, qst, qhalf, qn, work = _queue_new(lanes, xn.size, tx.shape[1], n_active)
+    tcb, sth, stl, ste = _ring_new(256, order, lanes)
+    h = np.empty(2 * lanes)
+    limit = np.empty(lanes)
+    t0h = np.empty(lanes)
+    t0l = np.empty(lanes)
+    rem = np.full(lanes, tau)
+    reached = np.zeros(lanes, dtype=np.bool_)
+    ok = np.ones(lanes, dtype=np.bool_)
+    nn = xn.size
+    for s in range(max_steps):
+        for i in range(lanes):
+            limit[i] = rem[i] if (ok[i] and not reached[i]) else 0.0
+            t0h[i] = thi[i]
+            t0l[i] = tlo[i]
+        # the step writes its Taylor coefficients into the ring, which must keep every step of the
+        # oldest open base panel
+        first = s
         for j in range(lanes):
-            failed += status[j] != _hs.OK
-        if failed == lanes:
+            if not fin[j]:
+                first = min(first, pslot[j])
+        if s - first >= tcb.shape[0]:
+            tcb, sth, stl, ste = _ring_grow(tcb, sth, stl, ste, first, s)
+        slots = tcb.shape[0]
+        r = s % slots
+        _hs._step(step_f, state, pars, thi, tlo, last_h, tcb[r], h, limit, ok)
+        # steps, which lanes reached tau in this step (their final state), the time left
+        done = 0
+        for i in range(lanes):
+            last[i] = False
+            if ok[i] and not reached[i]:
+                steps[i] += h[i] != 0.0
+                if h[i] == rem[i]:
+                    last[i] = True
+                    reached[i] = True
+                    for v in range(dim):
+                        final[v, i] = state[v, i]
+                else:
+                    rem[i] = _hs._dadd(tau, 0.0, -thi[i], -tlo[i])[0]
+            done += reached[i] or not ok[i]
+        for j in range(lanes):
+            sth[r, j] = t0h[j]
+            stl[r, j] = t0l[j]
+            ste[r, j] = t0h[j] + h[j]
+        # the base panels this step completes
+        for j in range(lanes):
+            if fin[j]:
+                continue
+            if not ok[j]:
+                fin[j] = True  # a failed lane: its LD is discarded
+                continue
+            a = t0h[j]
+            b = ste[r, j]
+            hj = h[j]
+            w = widths[j]
+            while True:
+                kk = k[j]
+                lo = kk * w
+                hi = (kk + 1) * w
+                if hj > 0.0:
+                    ov = min(b, hi) - max(a, lo)
+                    if ov > 0.0:
+                        nu[j] += ov / hj
+                if not (b >= hi or last[j]):
+                    break
+                m = min(M_MAX, max(1, math.ceil(nu[j] / split_steps)))
+                sub = w / m
+                half = 0.5 * sub
+                q_step = pslot[j]
+                for q in range(m):
+                    if qn[j] == _QROWS:  # lane j's queue is full: the quadrature of every lane's queue
+                        if with_quadrature:
+                            _panels(qst, 0, _QROWS, qn, qhalf, nn, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld,
+                                    work)
+                        qn[:] = 0
+                    c = qn[j]
+                    for g in range(nn):
+                        t = lo + q * sub + half * (xn[g] + 1.0)
+                        while q_step < s and t > ste[q_step % slots, j]:
+                            q_step += 1
+                        rq = q_step % slots
+                        d = _hs._dadd(t, 0.0, -sth[rq, j], -stl[rq, j])[0]
+                        # the step's Taylor polynomials at d (six Horner recurrences side by side)
+                        x0 = tcb[rq, 0, order, j]
+                        x1 = tcb[rq, 1, order, j]
+                        x2 = tcb[rq, 2, order, j]
+                        x3 = tcb[rq, 3, order, j]
+                        x4 = tcb[rq, 4, order, j]
+                        x5 = tcb[rq, 5, order, j]
+                        for o in range(order - 1, -1, -1):
+                            x0 = _q.fma(x0, d, tcb[rq, 0, o, j])
+                            x1 = _q.fma(x1, d, tcb[rq, 1, o, j])
+                            x2 = _q.fma(x2, d, tcb[rq, 2, o, j])
+                            x3 = _q.fma(x3, d, tcb[rq, 3, o, j])
+                            x4 = _q.fma(x4, d, tcb[rq, 4, o, j])
+                            x5 = _q.fma(x5, d, tcb[rq, 5, o, j])
+                        row = c * nn + g
+                        qst[row, 0, j] = x0
+                        qst[row, 1, j] = x1
+                        qst[row, 2, j] = x2
+                        qst[row, 3, j] = x3
+                        qst[row, 4, j] = x4
+                        qst[row, 5, j] = x5
+                    qhalf[c, j] = half
+                    qn[j] = c + 1
+                k[j] = kk + 1
+                nu[j] = 0.0
+                pslot[j] = s
+                if k[j] == n_panels[j]:
+                    fin[j] = True
+                    break
+        if done == lanes:
             break
-        if with_quadrature:
-            _panels(out[1:r1 - r0 + 1], k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, alpha, beta, kappa,
-                    ld[:n_active])
-        for j in range(lanes):
-            tau_row = 1 + n_panels[j] * nn
-            if r0 <= tau_row < r1:
-                for v in range(dim):
-                    final[v, j] = out[tau_row - r0 + 1, v, j]
+    for i in range(lanes):
+        if not ok[i]:
+            status[i] = _hs.NOT_FINITE
+        elif not reached[i]:
+            status[i] = _hs.STEP_LIMIT
+    if with_quadrature:
+        _panels(qst, 0, _QROWS, qn, qhalf, nn, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
     return ld, final, status, steps
 
 
@@ -388,33 +518,18 @@ def _run_batch(step_f, d_out_f, y0, pars, order, tau, t_pilot, panel_steps, quan
 _HS_STATUS = np.array([SUCCESS, MAX_STEPS, NOT_FINITE], dtype=np.int64)
 
 
-def _outcome_status(hy, res):
-    out = np.empty(len(res), dtype=np.int64)
-    for j, r in enumerate(res):
-        o = r[0]
-        if o == hy.taylor_outcome.time_limit or o == hy.taylor_outcome.success:
-            out[j] = SUCCESS
-        elif o == hy.taylor_outcome.step_limit:
-            out[j] = MAX_STEPS
-        else:
-            out[j] = NOT_FINITE
-    return out
-
-
 def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
     """LD, final state, status and steps of one batch of ``BATCH`` states (runs in a worker thread);
     the lanes from ``n_active`` on only pad the batch (no quadrature: their LD comes out 0).
 
-    Each lane has its own panel width, ``tau / n_j`` with ``n_j`` panels set by its own pilot
-    (rounded up to a multiple of ``PANEL_QUANTUM``, so that nearby initial conditions, such as a
-    point and its neighbours, share the panel grid and their quadrature errors cancel in the
-    indicators).  A lane's result never depends on the other lanes: the rows of lanes with
-    fewer panels continue past tau (that work is discarded).
+    Each lane has its own base panels, ``n_j`` of width ``tau / n_j``, ``n_j`` set by its own pilot
+    (``panel_steps`` mean Taylor steps per panel, rounded up to a multiple of ``PANEL_QUANTUM``, so
+    that nearby initial conditions, such as a point and its neighbours, share the panel grid and
+    their quadrature errors cancel in the indicators); a base panel where the steps are shorter
+    than that mean is cut into equal sub-panels (:data:`SPLIT`, :func:`_emit`).  A lane's
+    result never depends on the other lanes.
     """
-    import heyoka as hy
-
     xn, wn, hinv, tx, tw, panel_steps = rules
-    nn = xn.size
     ta = _integrator(tol)
     y0 = np.empty((6, BATCH))
     y0[0] = np.cos(block[:, 0])
@@ -423,58 +538,54 @@ def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
     y0[3] = np.sin(block[:, 1])
     y0[4] = block[:, 2]
     y0[5] = block[:, 3]
+    pars = np.empty((2, BATCH))
+    pars[0] = pend.alpha
+    pars[1] = pend.beta
     compiled = _hs.compiled_functions(ta)
-    if compiled is not None:
-        # heyoka's compiled step and dense output driven by numba (ldpend._heyoka_step), the whole
-        # batch in one kernel: bitwise the same as the loop below around ta.propagate_grid.
-        pars = np.empty((2, BATCH))
-        pars[0] = pend.alpha
-        pars[1] = pend.beta
-        ld, final, lane_status, steps = _run_batch(
-            compiled[0], compiled[1], y0, pars, ta.order, float(tau), min(tau, PILOT_TIME), panel_steps,
-            PANEL_QUANTUM, PANELS_PER_CHUNK, max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
-            not _SKIP_QUADRATURE, n_active)
-        return ld, final, _HS_STATUS[lane_status], steps
-    ta.pars[0] = pend.alpha
-    ta.pars[1] = pend.beta
-    # Pilot: each lane's mean step length on [0, PILOT_TIME] sets its panel width.
-    t_pilot = min(tau, PILOT_TIME)
-    ta.set_time(np.zeros(BATCH))
-    ta.state[:] = y0
-    ta.propagate_until(t_pilot, max_steps=max_steps)
-    pilot_steps = np.array([r[3] for r in ta.propagate_res], dtype=np.int64)
-    n_panels, widths, halves = _panel_grid(pilot_steps, float(tau), float(t_pilot), panel_steps, PANEL_QUANTUM)
-    n_max = int(n_panels.max())
-    # Row layout of lane j: [0], the nodes of panels 0..n_j-1, tau, then nodes past tau up to n_max.
-    rows = np.empty((1 + n_max * nn + 1, BATCH))
-    _grid_rows(rows, 0, n_panels, widths, halves, xn, float(tau))
-    tau_row = 1 + n_panels * nn
-    ta.set_time(np.zeros(BATCH))
-    ta.state[:] = y0
-    status = np.zeros(BATCH, dtype=np.int64)
-    steps = np.zeros(BATCH, dtype=np.int64)
-    ld = np.zeros(BATCH)
-    final = np.full((6, BATCH), np.nan)
-    for k0 in range(0, n_max, PANELS_PER_CHUNK):
-        k1 = min(n_max, k0 + PANELS_PER_CHUNK)
-        r0 = 1 + k0 * nn
-        r1 = 1 + k1 * nn if k1 < n_max else rows.shape[0]
-        # heyoka's grid starts at the current time of each lane (that row is dropped).
-        grid = np.ascontiguousarray(rows[r0 - 1:r1])
-        _, out = ta.propagate_grid(grid, max_steps=max_steps)
-        res = ta.propagate_res
-        steps += [r[3] for r in res]
-        status = np.where(status == SUCCESS, _outcome_status(hy, res), status)
-        if np.all(status != SUCCESS):
-            break
-        out = np.ascontiguousarray(out[1:])
-        if not _SKIP_QUADRATURE:
-            _panels(out, k0, k1, n_panels, halves, nn, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
-                    ld[:n_active])
-        for lane in range(BATCH):
-            if r0 <= tau_row[lane] < r1:
-                final[:, lane] = out[tau_row[lane] - r0, :, lane]
-    return ld, final, status, steps
+    # heyoka's compiled step driven by numba (ldpend._heyoka_step); if it cannot be loaded, heyoka's
+    # own ta.step behind the same C signature (slow: Python at every step; the same results)
+    step_f = compiled[0] if compiled is not None else _python_step(ta)[1]
+    ld, final, lane_status, steps = _run_batch(
+        step_f, y0, pars, ta.order, float(tau), min(tau, PILOT_TIME), panel_steps, PANEL_QUANTUM, SPLIT * panel_steps,
+        max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA, not _SKIP_QUADRATURE, n_active)
+    return ld, final, _HS_STATUS[lane_status], steps
+
+
+_STEP_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+_python_steps = threading.local()  # the callbacks must outlive their calls
+
+
+def _python_step(ta):
+    """``(callback, address)``: heyoka's ``ta.step(max_delta_t, write_tc=True)`` as a C function of the
+    compiled step's signature ``step(state, pars, time, h, tc)`` (state, pars, tc in and out as the
+    compiled step has them; ``h[:batch]``: the step-size caps in, the steps taken out; a lane that
+    heyoka reports non-finite gets a NaN state), for :func:`_run_batch` where the compiled step
+    cannot be loaded.  The time is ignored (the system is autonomous)."""
+    import heyoka as hy
+
+    cache = _python_steps.__dict__.setdefault("steps", {})
+    if id(ta) in cache:
+        return cache[id(ta)][1:]
+    b, dim, order = ta.batch_size, ta.dim, ta.order
+
+    def view(address, *shape):
+        return np.ctypeslib.as_array((ctypes.c_double * math.prod(shape)).from_address(address)).reshape(shape)
+
+    def step(state_p, pars_p, time_p, h_p, tc_p):
+        state, pars, h, tc = view(state_p, dim, b), view(pars_p, 2, b), view(h_p, b), view(tc_p, dim, order + 1, b)
+        ta.state[:] = state
+        ta.pars[:] = pars
+        ta.step(max_delta_t=h.copy(), write_tc=True)
+        state[:] = ta.state
+        tc[:] = ta.tc
+        for i, (outcome, taken) in enumerate(ta.step_res):
+            h[i] = taken
+            if outcome == hy.taylor_outcome.err_nf_state:
+                state[:, i] = np.nan
+
+    callback = _STEP_T(step)
+    cache[id(ta)] = (ta, callback, ctypes.cast(callback, ctypes.c_void_p).value)
+    return cache[id(ta)][1:]
 
 
 def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=None):

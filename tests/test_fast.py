@@ -263,12 +263,32 @@ def test_the_ld_converges_with_the_tolerance(references):
 
 def test_default_quadrature_is_converged(references):
     """The quadrature of order 11 (the default tolerance) on its own: at tol 1e-15, where the
-    integration's error is negligible; measured 1.6e-10 and 4.6e-9, at most the integration's
-    error at tol 1e-8 (6e-11 and 4.9e-8)."""
-    for (pend, s, ref), bound in zip(references, (1e-9, 1e-8)):
+    integration's error is negligible; measured 1.7e-8 on the second orbit, below the
+    integration's error at tol 1e-8 there (4.9e-8; fast.RESOLUTION keeps the quadrature's own
+    error below the integration's)."""
+    for (pend, s, ref), bound in zip(references, (1e-9, 4e-8)):
         with fast.quadrature(*fast.resolution(1e-8)):
             ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
         assert abs(ld / ref - 1) < bound
+
+
+def test_panels_follow_the_step_size():
+    """An orbit whose Taylor step varies 14-fold along it (alpha = 2, sigma = 1/4; one of
+    benchmarks/fast_ld.py's HOLDOUT): with base panels of 4 *mean* steps alone, the LD missed the
+    converged one by 3.7e-7 at tol 2e-9 and 1e-7 at 1e-10 (panels of 15 steps in the fast phases);
+    with the base panels cut where the steps are short (fast.SPLIT) it is within 1e-9 (measured
+    8e-10 and 5e-10)."""
+    pend, s = _state(2.0, 0.25, 7.0, 1.4674, -4.5672)
+    ref = fast.reference_ld(pend, s)[0]
+    for tol in (2e-9, 1e-10):
+        ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
+        assert abs(ld / ref - 1) < 5e-9
+    saved, fast.SPLIT = fast.SPLIT, 1e9  # no cut: the old panels
+    try:
+        coarse = L.lagrangian_descriptor(pend, s, mode="fast", rtol=2e-9, atol=2e-9)[0]
+    finally:
+        fast.SPLIT = saved
+    assert abs(coarse / ref - 1) > 1e-7
 
 
 def test_paper_mode_at_tight_tolerance_agrees_with_the_reference(references):

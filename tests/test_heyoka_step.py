@@ -29,36 +29,38 @@ def test_the_switch_turns_them_off(monkeypatch):
     assert hs.compiled_functions(_integrator()) is None
 
 
+def _kernel(pend, y0, tau=50.0, max_steps=10**6, with_quadrature=True):
+    """fast._run_batch on one batch at tol 1e-8 (the default resolution)."""
+    from ldpend import _quadrature as Q
+
+    ta = _integrator()
+    f = hs.compiled_functions(ta)
+    panel_steps, n_nodes, n_jacobi = fast.resolution(1e-8)
+    xn, wn, _, hinv, tx, tw = Q.rules(n_nodes, n_jacobi, 0.5)
+    pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH])
+    return fast._run_batch(f[0], y0, pars, ta.order, tau, min(tau, fast.PILOT_TIME), panel_steps, fast.PANEL_QUANTUM,
+                           fast.SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, 0.5, pend.alpha, pend.beta,
+                           fast.KAPPA, with_quadrature, fast.BATCH)
+
+
 @pytest.mark.parametrize("sigma,energy,seed", [(1.0, 20.0, 1), (8.0, -9.0, 2), (8.0, 100.0, 3)])
-def test_propagate_grid_is_heyokas_bit_for_bit(sigma, energy, seed):
-    """The numba loop against ta.propagate_grid on uneven per-lane grids, in two chunks: the states at
-    every grid time, the final state and the double-length time are identical."""
+def test_the_fast_kernel_takes_heyokas_steps(sigma, energy, seed):
+    """The fast mode's kernel (heyoka's compiled step driven by numba, the panels walked as it goes)
+    against heyoka's own propagate_until(tau): the same final state bit for bit and the same number
+    of steps, whatever the quadrature does."""
     pend = L.DoublePendulum(1.0, sigma)
     y0 = _batch_state(pend, energy, seed)
     ta = _integrator()
     ta.pars[0], ta.pars[1] = pend.alpha, pend.beta
-    rng = np.random.default_rng(seed)
-    gaps = rng.uniform(0.02, 0.3, size=(400, fast.BATCH))
-    grid = np.vstack([np.zeros(fast.BATCH), np.cumsum(gaps, axis=0)])
-    chunks = [grid[:201], grid[200:]]  # a chunk starts where the last one ended
     ta.set_time(np.zeros(fast.BATCH))
     ta.state[:] = y0
-    want = [ta.propagate_grid(np.ascontiguousarray(c))[1] for c in chunks]
-    want_state, want_time = np.array(ta.state), ta.dtime
-    f = hs.compiled_functions(ta)
-    state, pars = y0.copy(), np.array(ta.pars)
-    thi, tlo, last_h = np.zeros(fast.BATCH), np.zeros(fast.BATCH), np.zeros(fast.BATCH)
-    tc = np.zeros((6, ta.order + 1, fast.BATCH))
-    status, steps = np.zeros(fast.BATCH, np.int64), np.zeros(fast.BATCH, np.int64)
-    for c, w in zip(chunks, want):
-        out = np.empty((c.shape[0] + 3, 6, fast.BATCH))  # a longer buffer: only the first rows are written
-        hs.propagate_grid(f[0], f[1], np.ascontiguousarray(c), state, pars, thi, tlo, last_h, tc, out,
-                          10**6, status, steps)
-        np.testing.assert_array_equal(out[:c.shape[0]], w)
-    np.testing.assert_array_equal(state, want_state)
-    np.testing.assert_array_equal(thi, want_time[0])
-    np.testing.assert_array_equal(tlo, want_time[1])
-    assert np.all(status == hs.OK) and np.all(steps > 100)
+    ta.propagate_until(200.0)
+    want_steps = [r[3] for r in ta.propagate_res]
+    for with_quadrature in (True, False):
+        ld, final, status, steps = _kernel(pend, y0, 200.0, with_quadrature=with_quadrature)
+        np.testing.assert_array_equal(final, np.array(ta.state))
+        assert list(steps) == want_steps and list(status) == [hs.OK] * fast.BATCH
+        assert np.all(ld > 0) if with_quadrature else np.all(ld == 0)
 
 
 def test_fast_mode_is_the_same_with_either_loop(monkeypatch):
@@ -80,60 +82,26 @@ def test_fast_mode_is_the_same_with_either_loop(monkeypatch):
 
 
 def test_a_failing_lane_stops_alone():
-    """A lane whose state is not finite is flagged NOT_FINITE, its outputs are NaN, and the other
-    lanes are those of a clean run (heyoka's loop would stop the whole batch)."""
+    """A lane whose state is not finite is flagged NOT_FINITE, its final state is NaN, and the other
+    lanes are those of a clean run, LD included (heyoka's loop would stop the whole batch)."""
     pend = L.DoublePendulum(1.0, 1.0)
     y0 = _batch_state(pend, 5.0, 4)
-    ta = _integrator()
-    f = hs.compiled_functions(ta)
-    pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH])
-    grid = np.repeat(np.linspace(0.0, 50.0, 101)[:, None], fast.BATCH, axis=1)
-
-    def run(y):
-        state = y.copy()
-        z = np.zeros(fast.BATCH)
-        out = np.empty((101, 6, fast.BATCH))
-        status, steps = np.zeros(fast.BATCH, np.int64), np.zeros(fast.BATCH, np.int64)
-        hs.propagate_grid(f[0], f[1], grid, state, pars, z.copy(), z.copy(), z.copy(),
-                          np.zeros((6, ta.order + 1, fast.BATCH)), out, 10**6, status, steps)
-        return out, status
-
-    clean, st_clean = run(y0)
+    ld_clean, clean, st_clean, _ = _kernel(pend, y0)
     bad = y0.copy()
     bad[4, 2] = np.nan
-    out, st = run(bad)
+    ld, out, st, _ = _kernel(pend, bad)
     assert list(st_clean) == [hs.OK] * 4
     assert list(st) == [hs.OK, hs.OK, hs.NOT_FINITE, hs.OK]
-    assert np.all(np.isnan(out[:, :, 2]))
-    np.testing.assert_array_equal(np.delete(out, 2, axis=2), np.delete(clean, 2, axis=2))
+    assert np.all(np.isnan(out[:, 2]))
+    np.testing.assert_array_equal(np.delete(out, 2, axis=1), np.delete(clean, 2, axis=1))
+    np.testing.assert_array_equal(np.delete(ld, 2), np.delete(ld_clean, 2))
 
 
 def test_step_limit_is_flagged():
     pend = L.DoublePendulum(1.0, 1.0)
-    ta = _integrator()
-    f = hs.compiled_functions(ta)
-    pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH])
-    grid = np.repeat(np.linspace(0.0, 50.0, 11)[:, None], fast.BATCH, axis=1)
-    state = _batch_state(pend, 20.0, 5)
-    z = np.zeros(fast.BATCH)
-    out = np.empty((11, 6, fast.BATCH))
-    status, steps = np.zeros(fast.BATCH, np.int64), np.zeros(fast.BATCH, np.int64)
-    hs.propagate_grid(f[0], f[1], grid, state, pars, z.copy(), z.copy(), z.copy(),
-                      np.zeros((6, ta.order + 1, fast.BATCH)), out, 20, status, steps)
-    assert list(status) == [hs.STEP_LIMIT] * 4
-    assert np.all(np.isnan(out[-1]))
-
-
-def test_bad_shapes_are_refused():
-    ta = _integrator()
-    f = hs.compiled_functions(ta)
-    grid = np.zeros((5, fast.BATCH))
-    z = np.zeros(fast.BATCH)
-    with pytest.raises(ValueError, match="shapes"):
-        hs.propagate_grid(f[0], f[1], grid, np.zeros((6, fast.BATCH)), np.ones((2, fast.BATCH)), z.copy(),
-                          z.copy(), z.copy(), np.zeros((6, ta.order + 1, fast.BATCH)),
-                          np.empty((4, 6, fast.BATCH)), 10, np.zeros(fast.BATCH, np.int64),
-                          np.zeros(fast.BATCH, np.int64))
+    _, final, status, steps = _kernel(pend, _batch_state(pend, 20.0, 5), max_steps=20)
+    assert list(status) == [hs.STEP_LIMIT] * 4 and list(steps) == [20] * 4
+    assert np.all(np.isnan(final))
 
 
 def test_an_unresolvable_symbol_means_no_compiled_step(monkeypatch):
