@@ -517,6 +517,7 @@ def todays_cost_factor(coarse):
                 row[f"max_rel_{c}"] = float(np.nanmax(np.abs(a[c].to_numpy() / b[c].to_numpy() - 1.0)))
             sl, nl = pick(stored_levels).iloc[0], pick(now).iloc[0]
             row["same_fractions"] = all(sl[f"fraction_{k}"] == nl[f"fraction_{k}"] for k in ("D", "R", "C", "S"))
+            row["max_dfraction"] = max(abs(sl[f"fraction_{k}"] - nl[f"fraction_{k}"]) for k in ("D", "R", "C", "S"))
         rows.append(row)
     sample = pd.DataFrame(rows)
     return sample.today_s.sum() / sample.stored_s.sum(), sample
@@ -553,7 +554,7 @@ def part_scale():
     lines.append(sample.to_string(index=False, float_format=lambda x: f"{x:.4g}") + "\n")
     lines.append(f"today / stored: {factor:.2f}, so the fast-mode study is about {hours * factor:,.0f} core-hours with "
                  f"today's code (the points recomputed are bitwise the stored ones: "
-                 f"{'yes' if sample.bitwise.all() else 'no; max_rel_*: the largest relative difference from the stored values, same_fractions: the level chaotic fractions of all four indicators unchanged'})\n")
+                 f"{'yes' if sample.bitwise.all() else 'no; max_rel_*: the largest relative difference from the stored values, same_fractions: the level chaotic fractions of all four indicators unchanged, max_dfraction: the largest change of one'})\n")
     for name in ("alpha1_fast_n100", "alpha1_sigma8_n200", "fig5_slice_n100"):
         st = sweep.sweep_status(data / name)
         lines.append(f"book sweep data/{name}: {st.core_hours.sum():.2f} core-hours "

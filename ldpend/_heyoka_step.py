@@ -160,8 +160,8 @@ def compiled_functions(ta):
 
     Loaded once per tolerance and process; None if loading fails or the self-check (one step and
     one dense output, compared bit for bit with heyoka's ``step`` and ``update_d_output``) does not
-    pass.  The environment variable ``LDPEND_HEYOKA_LOOP=1`` disables them (heyoka's
-    ``propagate_grid`` is then used, with the same results).
+    pass.  The environment variable ``LDPEND_HEYOKA_LOOP=1`` disables them (the fast mode then
+    calls heyoka's own ``step`` through a C callback, with the same results).
     """
     if os.environ.get("LDPEND_HEYOKA_LOOP", "") not in ("", "0"):
         return None

@@ -32,8 +32,8 @@ heyoka's tolerance is a single number (absolute below a state norm of 1, relativ
 this mode uses ``min(rtol, atol)``.  It sets only the Taylor order, ceil(1 - ln(tol) / 2)
 (:func:`taylor_order`; the step sizes follow from the Taylor coefficients), so all tolerances
 of one order give the same trajectory: order 11 from 2.1e-9 to 1.2e-8, where the LD of a
-regular orbit is within 1.3e-7 of converged on the benchmark's 16, and order 12 from 2.8e-10 to
-2.1e-9 (within 4.4e-9, for 8 % more time at tol 2e-9).  The integration statistics report Taylor steps in place of
+regular orbit is within 1.4e-7 of converged on the benchmark's 16, and order 12 from 2.8e-10 to
+2.1e-9 (within 4.0e-9, for 16 % more time at tol 2e-9).  The integration statistics report Taylor steps in place of
 right-hand-side evaluations (``nfev``: steps, ``naccept``: steps, ``nreject``: 0; a Taylor step
 is never rejected).  Accuracy and cost against the paper's mode, SciPy and a converged reference:
 ``benchmarks/fast_ld.py``.
@@ -227,14 +227,13 @@ def _node_fields(st, g0, n_nodes, alpha, beta, scales, fv, dfv):
 
 @nb.njit(cache=True)
 def _panel_grid(pilot_steps, tau, t_pilot, panel_steps, quantum):
-    """Each lane's panel count (``panel_steps`` mean Taylor steps of its pilot per panel, rounded up
-    to a multiple of ``quantum``), panel width and half-width."""
+    """Each lane's base panel count (``panel_steps`` mean Taylor steps of its pilot per panel,
+    rounded up to a multiple of ``quantum``) and width."""
     n_panels = np.empty(pilot_steps.size, dtype=np.int64)
     for j in range(pilot_steps.size):
         n = math.ceil(tau * max(1.0, float(pilot_steps[j])) / (panel_steps * t_pilot) / quantum)
         n_panels[j] = max(n, 1) * quantum
-    widths = tau / n_panels
-    return n_panels, widths, 0.5 * widths
+    return n_panels, tau / n_panels
 
 
 # --- adaptive panels: the steps of each base panel decide how finely it is cut -------------------
@@ -383,7 +382,7 @@ def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, spli
     status = np.zeros(lanes, dtype=np.int64)
     pilot = np.zeros(lanes, dtype=np.int64)
     _hs.propagate_until(step_f, np.full(lanes, t_pilot), state, pars, thi, tlo, last_h, tc, max_steps, status, pilot)
-    n_panels, widths, _ = _panel_grid(pilot, tau, t_pilot, panel_steps, quantum)
+    n_panels, widths = _panel_grid(pilot, tau, t_pilot, panel_steps, quantum)
     status[:] = _hs.OK
     state[:] = y0
     thi[:] = 0.0
@@ -526,7 +525,7 @@ def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
     (``panel_steps`` mean Taylor steps per panel, rounded up to a multiple of ``PANEL_QUANTUM``, so
     that nearby initial conditions, such as a point and its neighbours, share the panel grid and
     their quadrature errors cancel in the indicators); a base panel where the steps are shorter
-    than that mean is cut into equal sub-panels (:data:`SPLIT`, :func:`_emit`).  A lane's
+    than that mean is cut into equal sub-panels (:data:`SPLIT`, :func:`_run_batch`).  A lane's
     result never depends on the other lanes.
     """
     xn, wn, hinv, tx, tw, panel_steps = rules
