@@ -368,8 +368,9 @@ def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, spli
     the lane's quadrature queue with the states at their nodes, evaluated on the Taylor polynomial of
     the step that holds each node; when a lane's queue is full, every lane's queue goes to the
     quadrature (:func:`_panels`: each lane's sub-panels added to its LD one at a time, in order,
-    so that its LD does not depend on the other lanes).  (One function, without inlined helpers: numba counts references to
-    every array an inlined helper takes, at every step, which cost a third of the time.)
+    so that its LD does not depend on the other lanes).  (One function, without inlined helpers:
+    numba counts references to every array an inlined helper takes, at every step, which cost a
+    third of the time.)
     ``with_quadrature=False`` skips the quadrature (for the benchmark's split of the cost).  Only
     the first ``n_active`` lanes get panels and a quadrature (the others pad the batch: their LD
     stays 0)."""
