@@ -240,10 +240,10 @@ def _panel_grid(pilot_steps, tau, t_pilot, panel_steps, quantum):
 
 #: A base panel is cut into ``m`` equal sub-panels, ``m`` the smallest integer for which each holds
 #: at most ``SPLIT * panel_steps`` of the lane's Taylor steps (counted over the base panel,
-#: fractionally: a step half inside counts one half), and at most ``M_MAX``.  Without it (issue 3,
-#: session 10), orbits whose step size varies 10-fold along the orbit (alpha = 2, sigma = 1/4) had
-#: quadrature errors of 3e-7 to 8e-7 at every tolerance: panels of 4 *mean* steps held 15 steps in
-#: their fast phases.
+#: fractionally: a step half inside counts one half), and at most ``M_MAX``.  Without it, an orbit
+#: whose Taylor step varies 14-fold along it (alpha = 2, sigma = 1/4) misses its converged LD by more
+#: than 1e-7 at tol 2e-9, panels of a few *mean* steps holding many more in its fast phases
+#: (``tests/test_fast.py::test_panels_follow_the_step_size``; ``benchmarks/fast_ld.py --part holdout``).
 SPLIT = 1.5
 M_MAX = 64
 #: Sub-panels queued per lane before the quadrature runs (rows of one :func:`_panels` call).
@@ -369,8 +369,8 @@ def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, spli
     the step that holds each node; when a lane's queue is full, every lane's queue goes to the
     quadrature (:func:`_panels`: each lane's sub-panels added to its LD one at a time, in order,
     so that its LD does not depend on the other lanes).  (One function, without inlined helpers:
-    numba counts references to every array an inlined helper takes, at every step, which cost a
-    third of the time.)
+    numba counts references to every array an inlined helper takes, at every step; a stack-sampling
+    profile in issue 3, session 10, put a third of the kernel's time there.)
     ``with_quadrature=False`` skips the quadrature (for the benchmark's split of the cost).  Only
     the first ``n_active`` lanes get panels and a quadrature (the others pad the batch: their LD
     stays 0)."""
