@@ -110,28 +110,28 @@ def powp(a, p):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def horner(c, x):
-    """The polynomial with monomial coefficients ``c`` (ascending) at ``x``."""
+def horner(c, x, nd):
+    """The polynomial with the monomial coefficients ``c[:nd]`` (ascending) at ``x``."""
     r = 0.0
-    for k in range(c.size - 1, -1, -1):
+    for k in range(nd - 1, -1, -1):
         r = fma(r, x, c[k])
     return r
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def horner_d(c, x):
-    """The derivative of the polynomial ``c`` at ``x``."""
+def horner_d(c, x, nd):
+    """The derivative of the polynomial ``c[:nd]`` at ``x``."""
     r = 0.0
-    for k in range(c.size - 1, 0, -1):
+    for k in range(nd - 1, 0, -1):
         r = fma(r, x, k * c[k])
     return r
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def horner_d2(c, x):
-    """The second derivative of the polynomial ``c`` at ``x``."""
+def horner_d2(c, x, nd):
+    """The second derivative of the polynomial ``c[:nd]`` at ``x``."""
     r = 0.0
-    for k in range(c.size - 1, 1, -1):
+    for k in range(nd - 1, 1, -1):
         r = fma(r, x, k * (k - 1) * c[k])
     return r
 
@@ -247,15 +247,15 @@ def _refine(coefs, nd, fw, iw, t0, t1):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")  # inlined into careful (see _segment)
-def _rule(coef, tx, tw, k, a, b, p, work):
-    """Rule ``k`` of :func:`rules` applied to |P|^p on [a, b] (Horner run across the nodes at once)."""
+def _rule(coef, tx, tw, k, a, b, p, work, nd, nq):
+    """Rule ``k`` of :func:`rules` (``nq`` nodes) applied to |P|^p on [a, b], P the polynomial
+    ``coef[:nd]`` (Horner run across the nodes at once)."""
     half = 0.5 * (b - a)
-    nq = tx.shape[1]
-    top = coef[coef.size - 1]
+    top = coef[nd - 1]
     for m in range(nq):
         work[0, m] = a + half * (tx[k, m] + 1.0)
         work[1, m] = top
-    for d in range(coef.size - 2, -1, -1):
+    for d in range(nd - 2, -1, -1):
         c = coef[d]
         for m in range(nq):
             work[1, m] = fma(work[1, m], work[0, m], c)
@@ -268,7 +268,7 @@ def _rule(coef, tx, tw, k, a, b, p, work):
 # Inlined into careful, with _rule: the fast mode went from 47.4 to 43.8 ms per point in
 # `python benchmarks/fast_ld.py --part cost` (same LDs bit for bit).
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work):
+def _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work, nd, nq):
     """Integral of |P|^p on [a, b].
 
     ``ra``/``rb``: a zero of P sits at that end (its cusp goes into a Gauss--Jacobi weight);
@@ -283,16 +283,16 @@ def _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work):
     while lo - s < 0.5 * (hi - lo):
         w = lo - s
         k = 1 if (ra and lo == a) else 0
-        total += _rule(coef, tx, tw, k, lo, lo + w, p, work)
+        total += _rule(coef, tx, tw, k, lo, lo + w, p, work, nd, nq)
         lo += w
     s = b + dr
     while s - hi < 0.5 * (hi - lo):
         w = s - hi
         k = 2 if (rb and hi == b) else 0
-        total += _rule(coef, tx, tw, k, hi - w, hi, p, work)
+        total += _rule(coef, tx, tw, k, hi - w, hi, p, work, nd, nq)
         hi -= w
     k = (1 if (ra and lo == a) else 0) + (2 if (rb and hi == b) else 0)
-    total += _rule(coef, tx, tw, k, lo, hi, p, work)
+    total += _rule(coef, tx, tw, k, lo, hi, p, work, nd, nq)
     return total
 
 
@@ -439,7 +439,7 @@ def _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db):
 def workspace(n_calls, n_data, n_nodes, n_jacobi):
     """Work arrays for :func:`careful_batch` with up to ``n_calls`` interpolants of ``n_data``
     coefficients on ``n_nodes`` nodes (rules of ``n_jacobi`` nodes): ``(coefs, work, ev, items,
-    n_items, fw, iw, rule_work, out)``; the results are in ``out[:nc]``."""
+    n_items, fw, iw, rule_work, scan, flagged, out)``; the results are in ``out[:nc]``."""
     n_pts = n_nodes + 2 + 2 * N_MARGIN
     # a scan interval gives two items at most (split by _hidden_pair), each item one task and
     # two more for a minimum that crosses zero, and two events
@@ -454,11 +454,19 @@ def workspace(n_calls, n_data, n_nodes, n_jacobi):
             # 16 columns or more: with 8 the quadrature kernel ran ~10 % slower on batches of the
             # benchmark's points (a one-off measurement, recorded in issue 3's notes; cause not found)
             np.empty((2, max(16, n_jacobi))),
+            np.empty((3, n_pts)),
+            np.empty(n_pts, dtype=np.int64),
             np.empty(n_calls))
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
+    """:func:`careful_sized` with the sizes read from the arrays."""
+    careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, xn.size, datas.shape[1], tx.shape[1])
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
     """Integrals over [-1, 1] of |P_c|^p for ``c < nc``, P_c the interpolant with monomial
     coefficients ``datas[c] @ minv_t``; the results go to ``ws[-1][:nc]`` (``ws``: :func:`workspace`).
 
@@ -477,10 +485,16 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
     piece whose end is a zero gets the Gauss--Jacobi weight there, and each piece is graded
     (:func:`_segment`) towards the nearest event beyond each of its ends (at distance ``w`` for
     a minimum at the end itself).  Each result depends on its own ``datas[c]`` only.
+
+    ``n``, ``nd``, ``nq``: ``xn.size``, ``datas.shape[1]`` and ``tx.shape[1]``, as arguments so
+    that a caller can pass them as constants: compiled for constant sizes (its loops then have
+    known trip counts, which LLVM unrolls and vectorizes), the quadrature of the fast mode took
+    16 % less time in issue 3, session 11 (``ldpend.fast._panels_6_8``).
     """
-    coefs, work, ev, items, n_items, fw, iw, rule_work, out = ws
-    nd = datas.shape[1]
-    n = xn.size
+    coefs, work, ev, items, n_items, fw, iw, rule_work, scan, flagged, out = ws
+    sx = scan[0]
+    sf = scan[1]
+    sd = scan[2]
     hermite = nd == 2 * n
     for c in range(nc):
         for k in range(nd):
@@ -521,35 +535,58 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
         rp = 1 + 2 * c
         rd = 2 + 2 * c
         ni = 0
-        xa = work[0, 0]
-        fa = work[rp, 0]
-        da = work[rd, 0]
-        for q in range(1, n_pts):
+        # the scan points (x, P, P') of this interpolant, then the intervals that may hold an
+        # item: _hidden_pair's and _scan_step's tests, written without branches, are true on
+        # few of them; on the others both do nothing, so only the flagged ones run
+        for q in range(n_pts):
             if q < nm:
-                xb = work[0, q]
-                fb = work[rp, q]
-                db = work[rd, q]
+                sx[q] = work[0, q]
+                sf[q] = work[rp, q]
+                sd[q] = work[rd, q]
             elif q <= N_MARGIN + n:  # a node: P and (Hermite data) P' are given
-                xb = xn[q - nm]
-                fb = datas[c, q - nm]
-                db = datas[c, n + q - nm] if hermite else horner_d(coefs[c], xb)
+                sx[q] = xn[q - nm]
+                sf[q] = datas[c, q - nm]
+                sd[q] = datas[c, n + q - nm] if hermite else horner_d(coefs[c], xn[q - nm], nd)
             else:
                 r = q - n
-                xb = work[0, r]
-                fb = work[rp, r]
-                db = work[rd, r]
+                sx[q] = work[0, r]
+                sf[q] = work[rp, r]
+                sd[q] = work[rd, r]
+        nflag = 0
+        for q in range(1, n_pts):
+            fa = sf[q - 1]
+            da = sd[q - 1]
+            fb = sf[q]
+            db = sd[q]
+            h = sx[q] - sx[q - 1]
+            ch = 6.0 * (fb - fa) - 3.0 * (da + db) * h
+            pa = fa > 0.0
+            qa = da > 0.0
+            flag = (fa == 0.0) | ((fb != 0.0) & (pa != (fb > 0.0))) | (
+                (fb != 0.0) & (da != 0.0) & (db != 0.0) & (qa != (db > 0.0)) & (qa != pa)) | (
+                (da * db > 0.0) & (ch * da < 0.0) & (abs(db - da) * h < abs(ch)))
+            flagged[nflag] = q
+            nflag += 1 if flag else 0
+        for u in range(nflag):
+            q = flagged[u]
+            xa = sx[q - 1]
+            fa = sf[q - 1]
+            da = sd[q - 1]
+            xb = sx[q]
+            fb = sf[q]
+            db = sd[q]
             xm = _hidden_pair(xa, fa, da, xb, fb, db)
             if xm == xm:  # (not NaN) an S-shape between the scan points: first [xa, xm]
-                fm = horner(coefs[c], xm)
-                dm = horner_d(coefs[c], xm)
+                fm = horner(coefs[c], xm, nd)
+                dm = horner_d(coefs[c], xm, nd)
                 ni, nt, n_min = _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xm, fm, dm)
                 xa = xm
                 fa = fm
                 da = dm
             ni, nt, n_min = _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db)
-            xa = xb
-            fa = fb
-            da = db
+        xa = sx[n_pts - 1]
+        fa = sf[n_pts - 1]
+        da = sd[n_pts - 1]
         if fa == 0.0:  # a zero at the last scan point (_scan_step's first case)
             ni, nt, n_min = _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xa, fa, da)
         n_items[c] = ni
@@ -562,7 +599,7 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
         t = iw[_MTASK, m]
         c = iw[_TC, t]
         xc = fw[_TOUT, t]
-        fc = horner(coefs[c], xc)
+        fc = horner(coefs[c], xc, nd)
         fa = fw[_MFA, m]
         if fc == 0.0 or (fc > 0.0) != (fa > 0.0):
             _task(fw, iw, nt2, c, _ZERO, fw[_MXA, m], xc, fa, fc)
@@ -570,7 +607,7 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
             iw[_MTASK, m] = -1 - nt2
             nt2 += 2
         else:
-            d2 = horner_d2(coefs[c], xc)
+            d2 = horner_d2(coefs[c], xc, nd)
             w = math.sqrt(abs(2.0 * fc / d2)) if d2 != 0.0 else np.inf
             fw[_MFA, m] = w if w < W_NEAR else np.inf
     if nt2 > nt:
@@ -603,7 +640,7 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
                 rb = _reach(ev, ne, b, True, False) == 0.0
                 dl = _reach(ev, ne, a, True, True)
                 dr = _reach(ev, ne, b, False, True)
-                total += _segment(coefs[c], tx, tw, a, b, ra, rb, dl, dr, p, rule_work)
+                total += _segment(coefs[c], tx, tw, a, b, ra, rb, dl, dr, p, rule_work, nd, nq)
             if b == 1.0:
                 break
             a = b

@@ -180,7 +180,7 @@ def _field(c1, s1, c2, s2, p1, p2, alpha, beta):
     return u, v, -k - (beta / alpha) * s1, k - s2
 
 
-@nb.njit(cache=True, error_model="numpy")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _node_fields(st, g0, n_nodes, alpha, beta, scales, fv, dfv):
     """The vector field and its derivative along the flow at the nodes of one panel, for the
     first ``fv.shape[2]`` lanes.
@@ -251,9 +251,25 @@ _QROWS = 64
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work):
+def _panels(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work):
+    """:func:`_panels_sized` for any resolution (``n_nodes = xn.size``, ``n_jacobi = tx.shape[1]``)."""
+    _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _panels_6_8(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work):
+    """:func:`_panels_sized` for 6 nodes and 8-node Jacobi rules (the default resolution up to Taylor
+    order 13), compiled with the sizes as constants: the quadrature takes 16 % less time than in
+    :func:`_panels`, bit for bit the same (issue 3, session 11), for about 50 s more compilation
+    on first use (``n_nodes`` and ``n_jacobi`` must be 6 and 8)."""
+    _panels_sized(st, k0, k1, n_panels, halves, 6, 8, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld,
+                  work):
     """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of column ``j`` (``work``:
-    :func:`_panel_work`).
+    :func:`_panel_work`; ``n_nodes``, ``n_jacobi``: the sizes of ``xn`` and of the rules ``tx``).
 
     ``st`` has shape ((k1 - k0) * n_nodes, 6, columns): the states at the nodes of those panels
     (``halves[k - k0, j]``: the half-width of panel k of column j).  Per panel: the field at the
@@ -300,7 +316,7 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, xn, wn, hinv, tx, tw, p, alph
                     plain[i, j] = sacc
                     which[i, j] = -1
         if nc > 0:
-            _q.careful_batch(hinv, datas, nc, xn, tx, tw, p, ws)
+            _q.careful_sized(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi)
         for j in range(lanes):
             if k >= n_panels[j]:
                 continue
@@ -357,6 +373,28 @@ def _queue_new(lanes, n_nodes, n_jacobi, n_active):
 @nb.njit(cache=True, nogil=True)
 def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
                tx, tw, p, alpha, beta, kappa, with_quadrature, n_active):
+    """:func:`_run_batch_with` the quadrature of any resolution (:func:`_panels`)."""
+    return _run_batch_with(_panels, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
+                           max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active)
+
+
+@nb.njit(cache=True, nogil=True)
+def _run_batch_6_8(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
+                   tx, tw, p, alpha, beta, kappa, with_quadrature, n_active):
+    """:func:`_run_batch_with` the quadrature for 6 nodes and 8-node Jacobi rules (:func:`_panels_6_8`)."""
+    return _run_batch_with(_panels_6_8, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
+                           max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active)
+
+
+def _kernel_for(n_nodes, n_jacobi):
+    """The kernel for a resolution: :func:`_run_batch_6_8` for 6 nodes and 8-node Jacobi rules,
+    :func:`_run_batch` otherwise (each compiled on its first use)."""
+    return _run_batch_6_8 if (n_nodes, n_jacobi) == (6, 8) else _run_batch
+
+
+@nb.njit(cache=True, inline="always", nogil=True)
+def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps,
+                    xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active):
     """The LD, final state, status and step count of each lane of one batch, by heyoka's step at
     address ``step_f`` (:mod:`ldpend._heyoka_step`).
 
@@ -371,6 +409,9 @@ def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, spli
     so that its LD does not depend on the other lanes).  (One function, without inlined helpers:
     numba counts references to every array an inlined helper takes, at every step; a stack-sampling
     profile in issue 3, session 10, put a third of the kernel's time there.)
+    ``panels_f``: :func:`_panels` or :func:`_panels_6_8` (the kernels :func:`_run_batch` and
+    :func:`_run_batch_6_8` pass it; a function passed to an inlined body is resolved at compile
+    time, so both kernels are cached).
     ``with_quadrature=False`` skips the quadrature (for the benchmark's split of the cost).  Only
     the first ``n_active`` lanes get panels and a quadrature (the others pad the batch: their LD
     stays 0)."""
@@ -401,6 +442,7 @@ def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, spli
     reached = np.zeros(lanes, dtype=np.bool_)
     ok = np.ones(lanes, dtype=np.bool_)
     nn = xn.size
+    nj = tx.shape[1]
     for s in range(max_steps):
         for i in range(lanes):
             limit[i] = rem[i] if (ok[i] and not reached[i]) else 0.0
@@ -463,8 +505,8 @@ def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, spli
                 for q in range(m):
                     if qn[j] == _QROWS:  # lane j's queue is full: the quadrature of every lane's queue
                         if with_quadrature:
-                            _panels(qst, 0, _QROWS, qn, qhalf, nn, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld,
-                                    work)
+                            panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, p, alpha, beta, kappa,
+                                     ld, work)
                         qn[:] = 0
                     c = qn[j]
                     for g in range(nn):
@@ -510,7 +552,7 @@ def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, spli
         elif not reached[i]:
             status[i] = _hs.STEP_LIMIT
     if with_quadrature:
-        _panels(qst, 0, _QROWS, qn, qhalf, nn, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
+        panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
     return ld, final, status, steps
 
 
@@ -545,7 +587,7 @@ def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
     # heyoka's compiled step driven by numba (ldpend._heyoka_step); if it cannot be loaded, heyoka's
     # own ta.step behind the same C signature (slow: Python at every step; the same results)
     step_f = compiled[0] if compiled is not None else _python_step(ta)[1]
-    ld, final, lane_status, steps = _run_batch(
+    ld, final, lane_status, steps = _kernel_for(xn.size, tx.shape[1])(
         step_f, y0, pars, ta.order, float(tau), min(tau, PILOT_TIME), panel_steps, PANEL_QUANTUM, SPLIT * panel_steps,
         max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA, not _SKIP_QUADRATURE, n_active)
     return ld, final, _HS_STATUS[lane_status], steps

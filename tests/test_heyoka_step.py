@@ -29,8 +29,9 @@ def test_the_switch_turns_them_off(monkeypatch):
     assert hs.compiled_functions(_integrator()) is None
 
 
-def _kernel(pend, y0, tau=50.0, max_steps=10**6, with_quadrature=True):
-    """fast._run_batch on one batch at tol 1e-8 (the default resolution)."""
+def _kernel(pend, y0, tau=50.0, max_steps=10**6, with_quadrature=True, kernel=None):
+    """The fast mode's kernel for the default resolution at tol 1e-8 (``fast._kernel_for``; or
+    ``kernel``) on one batch."""
     from ldpend import _quadrature as Q
 
     ta = _integrator()
@@ -38,9 +39,10 @@ def _kernel(pend, y0, tau=50.0, max_steps=10**6, with_quadrature=True):
     panel_steps, n_nodes, n_jacobi = fast.resolution(1e-8)
     xn, wn, _, hinv, tx, tw = Q.rules(n_nodes, n_jacobi, 0.5)
     pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH])
-    return fast._run_batch(f[0], y0, pars, ta.order, tau, min(tau, fast.PILOT_TIME), panel_steps, fast.PANEL_QUANTUM,
-                           fast.SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, 0.5, pend.alpha, pend.beta,
-                           fast.KAPPA, with_quadrature, fast.BATCH)
+    kernel = kernel or fast._kernel_for(n_nodes, n_jacobi)
+    return kernel(f[0], y0, pars, ta.order, tau, min(tau, fast.PILOT_TIME), panel_steps, fast.PANEL_QUANTUM,
+                  fast.SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, 0.5, pend.alpha, pend.beta, fast.KAPPA,
+                  with_quadrature, fast.BATCH)
 
 
 @pytest.mark.parametrize("sigma,energy,seed", [(1.0, 20.0, 1), (8.0, -9.0, 2), (8.0, 100.0, 3)])
@@ -61,6 +63,22 @@ def test_the_fast_kernel_takes_heyokas_steps(sigma, energy, seed):
         np.testing.assert_array_equal(final, np.array(ta.state))
         assert list(steps) == want_steps and list(status) == [hs.OK] * fast.BATCH
         assert np.all(ld > 0) if with_quadrature else np.all(ld == 0)
+
+
+@pytest.mark.parametrize("sigma,energy,seed", [(1.0, 20.0, 4), (8.0, -9.0, 5), (2.0, 3.0, 6)])
+def test_the_kernel_for_constant_sizes_is_the_general_one(sigma, energy, seed):
+    """The kernel compiled for 6 nodes and 8-node Jacobi rules as constants (the default
+    resolution) against the one for any resolution: the same LDs, final states and steps, bit for
+    bit (the quadrature's careful panels included: tau = 300 crosses thousands of zeros)."""
+    assert fast.resolution(1e-8)[1:] == (6, 8) and fast._kernel_for(6, 8) is fast._run_batch_6_8
+    assert fast._kernel_for(8, 8) is fast._run_batch
+    pend = L.DoublePendulum(1.0, sigma)
+    y0 = _batch_state(pend, energy, seed)
+    a = _kernel(pend, y0, 300.0, kernel=fast._run_batch_6_8)
+    b = _kernel(pend, y0, 300.0, kernel=fast._run_batch)
+    assert np.all(a[0] > 0)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
 
 
 def test_fast_mode_is_the_same_with_either_loop(monkeypatch):
