@@ -6,7 +6,8 @@ by SALI in this run, t_final = 3000).  Parts (``--part``, default all):
 
 accuracy
     LD and D, R, C, S of every point by the paper's mode and the fast mode at rtol = atol = 1e-8
-    (and 2e-9, the first tolerance of Taylor order 12, and 1e-10), against a converged
+    (Taylor order 12; and 5e-8, order 11, the fast mode's default until issue 3's session 11, and
+    1e-10), against a converged
     reference: the fast mode at tol 1e-15 with a finer
     quadrature (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).  How we know it
     converged: a second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node Jacobi) and
@@ -23,13 +24,14 @@ cost
     mode: the issue's floor) and by ldpend's DOP853; and the fast mode without its quadrature
     (``dense_only``: the steps, the panels and the states at the quadrature nodes), which splits
     the fast mode's time into integration, dense output and quadrature.
-    The fast mode is also timed at tol 2e-9 (``TOL12``: Taylor order 12, where it meets the
-    accuracy target; beside heyoka's floor at that tolerance) and 1e-10.
+    The fast mode is also timed at tol 5e-8 (``TOL11``: Taylor order 11, its default until
+    session 11, when the tolerance 1e-8 moved to order 12; beside heyoka's floor at that
+    tolerance) and 1e-10.
 settings
     The quadrature's resolution (panel width in Taylor steps, Gauss--Legendre nodes, Jacobi
     nodes; ``ldpend.fast.quadrature``) against its cost per point and the LD error of the
     regular orbits' centres (against ``ldpend.fast.reference_ld``), at one tolerance per Taylor
-    order 11, 12, 13, 15, the error split into the integration's and the quadrature's: the
+    order 11, 12, 13, 15 (``SETTINGS_TOLS``), the error split into the integration's and the quadrature's: the
     measurements behind ``ldpend.fast.RESOLUTION``.
 classification
     Ensembles of ``--n-class`` points at (alpha, sigma, H0) = (1, 1, 20) and (1, 8, 0): how often
@@ -68,8 +70,9 @@ from ldpend.descriptors import integrate_ld
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TAU = 700.0
-#: The first tolerance of Taylor order 12 (order 11 runs from 2.1e-9 to 1.2e-8).
-TOL12 = 2e-9
+#: A tolerance of Taylor order 11 (1.6e-8 to 8.9e-8; ``fast.taylor_order``): the fast mode's order at 1e-8
+#: until issue 3's session 11 (heyoka's own order at 1e-8), the same trajectory and quadrature as then.
+TOL11 = 5e-8
 INDICATORS = ["D", "R", "C", "S"]
 
 # (alpha, sigma, H0, theta1, p1): drawn with sample_section(pend, H0, 30, seed=7) and
@@ -153,7 +156,7 @@ def sali_labels(points=POINTS):
 
 
 def _column(mode, rtol):
-    """``fast8`` for (fast, 1e-8), ``fast2e-9`` for (fast, 2e-9)."""
+    """``fast8`` for (fast, 1e-8), ``fast5e-8`` for (fast, 5e-8)."""
     e = -math.log10(rtol)
     return f"{mode}{round(e)}" if abs(e - round(e)) < 1e-9 else f"{mode}{rtol:.0e}".replace("e-0", "e-")
 
@@ -173,7 +176,7 @@ def part_accuracy():
         paper13.append(L.lagrangian_descriptor(pend, st, mode="paper", rtol=1e-13, atol=1e-13))
     paper13 = np.concatenate(paper13)
     runs = {("paper", 1e-8): indicators("paper", 1e-8), ("fast", 1e-8): indicators("fast", 1e-8),
-            ("fast", 2e-9): indicators("fast", 2e-9),  # the first tolerance of Taylor order 12
+            ("fast", TOL11): indicators("fast", TOL11),  # Taylor order 11
             ("paper", 1e-10): indicators("paper", 1e-10), ("fast", 1e-10): indicators("fast", 1e-10)}
     rows = []
     for i in range(len(POINTS)):
@@ -189,10 +192,10 @@ def part_accuracy():
     reg = label == "regular"
     lines.append(f"\nregular orbits ({reg.sum()}): max LD error  ref2 {t.ref2[reg].max():.1e}, paper@1e-13 "
                  f"{t.paper13[reg].max():.1e}, paper@1e-8 {t.paper8[reg].max():.1e}, fast@1e-8 {t.fast8[reg].max():.1e}, "
-                 f"fast@2e-9 {t['fast2e-9'][reg].max():.1e}, paper@1e-10 {t.paper10[reg].max():.1e}, "
+                 f"fast@5e-8 {t['fast5e-8'][reg].max():.1e}, paper@1e-10 {t.paper10[reg].max():.1e}, "
                  f"fast@1e-10 {t.fast10[reg].max():.1e}\n")
-    lines.append(f"regular orbits within 1e-8: fast@1e-8 {(t.fast8[reg] < 1e-8).sum()}/{reg.sum()}, fast@2e-9 "
-                 f"{(t['fast2e-9'][reg] < 1e-8).sum()}/{reg.sum()}, fast@1e-10 {(t.fast10[reg] < 1e-8).sum()}/{reg.sum()}\n")
+    lines.append(f"regular orbits within 1e-8: fast@1e-8 {(t.fast8[reg] < 1e-8).sum()}/{reg.sum()}, fast@5e-8 "
+                 f"{(t['fast5e-8'][reg] < 1e-8).sum()}/{reg.sum()}, fast@1e-10 {(t.fast10[reg] < 1e-8).sum()}/{reg.sum()}\n")
     lines.append("\n## Indicators of regular orbits: value / reference value (target: within a factor 2)\n")
     rows = []
     for i in np.flatnonzero(reg):
@@ -201,12 +204,12 @@ def part_accuracy():
             r[f"{k}_ref"] = ref[k][i]
             r[f"{k}_ref2"] = ref2[k][i] / ref[k][i]
             for (mode, rtol), df in runs.items():
-                if rtol in (1e-8, 2e-9):
+                if rtol in (1e-8, TOL11):
                     r[f"{k}_{_column(mode, rtol)}"] = df[k][i] / ref[k][i]
         rows.append(r)
     q = pd.DataFrame(rows)
     lines.append(q.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
-    for mode in ("paper8", "fast8", "fast2e-9", "ref2"):
+    for mode in ("paper8", "fast8", "fast5e-8", "ref2"):
         worst = {k: np.exp(np.abs(np.log(q[f"{k}_{mode}"]))).max() for k in INDICATORS}
         lines.append(f"worst factor from the reference, {mode}: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()) + "\n")
     lines.append("\n## Chaotic orbits: LD relative difference (only the classification is meaningful)\n")
@@ -224,7 +227,7 @@ def part_holdout():
     ref = indicators("fast", 1e-15, REF, HOLDOUT)
     ref2 = indicators("fast", 1e-14, REF2, HOLDOUT)
     runs = {(mode, rtol): indicators(mode, rtol, points=HOLDOUT)
-            for mode, rtol in (("paper", 1e-8), ("fast", 1e-8), ("fast", TOL12), ("fast", 1e-10))}
+            for mode, rtol in (("paper", 1e-8), ("fast", 1e-8), ("fast", TOL11), ("fast", 1e-10))}
     lines = [header("Holdout: LD and indicators of regular orbits at other (alpha, sigma) against the reference")]
     lines.append(f"# reference and check as in fast_ld_accuracy.txt; split of base panels: fast.SPLIT = {fast.SPLIT}\n")
     rows = []
@@ -241,11 +244,11 @@ def part_holdout():
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.2e}" if abs(x) < 100 else f"{x:.6f}") + "\n")
     reg = label == "regular"
     lines.append(f"\nregular orbits ({reg.sum()} of {len(HOLDOUT)}): max LD error ref2 {t.ref2[reg].max():.1e}, paper@1e-8 "
-                 f"{t.paper8[reg].max():.1e}, fast@1e-8 {t.fast8[reg].max():.1e}, fast@2e-9 {t['fast2e-9'][reg].max():.1e}, "
+                 f"{t.paper8[reg].max():.1e}, fast@1e-8 {t.fast8[reg].max():.1e}, fast@5e-8 {t['fast5e-8'][reg].max():.1e}, "
                  f"fast@1e-10 {t.fast10[reg].max():.1e}; within 1e-8: fast@1e-8 {(t.fast8[reg] < 1e-8).sum()}, "
-                 f"fast@2e-9 {(t['fast2e-9'][reg] < 1e-8).sum()}, fast@1e-10 {(t.fast10[reg] < 1e-8).sum()}; worst "
-                 f"indicator factor fast@1e-8 {t.worst_DRCS_fast8[reg].max():.3g}, fast@2e-9 "
-                 f"{t['worst_DRCS_fast2e-9'][reg].max():.3g}\n")
+                 f"fast@5e-8 {(t['fast5e-8'][reg] < 1e-8).sum()}, fast@1e-10 {(t.fast10[reg] < 1e-8).sum()}; worst "
+                 f"indicator factor fast@1e-8 {t.worst_DRCS_fast8[reg].max():.3g}, fast@5e-8 "
+                 f"{t['worst_DRCS_fast5e-8'][reg].max():.3g}\n")
     write("holdout", lines)
 
 
@@ -268,8 +271,9 @@ def scipy_trajectory(pend, state, rtol=1e-8):
 
 
 def heyoka_floor(pend, states, tol):
-    """The bare flow by heyoka, batch mode, same variables and tolerance as the fast mode."""
-    ta = fast._integrator(tol)
+    """The bare flow by heyoka, batch mode, same variables and tolerance as the fast mode at ``tol``
+    (heyoka's tolerance ``fast.heyoka_tolerance(tol)``)."""
+    ta = fast._integrator(fast.heyoka_tolerance(tol))
     n = states.shape[0]
     steps = 0
     t0 = time.perf_counter()
@@ -365,14 +369,14 @@ def part_cost():
             lambda: heyoka_floor(pend, states, rtol)])
         (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop) = interleaved_best([
             fast_variant(1e-10), fast_variant(rtol, dense_only=True), lambda: dop853_floor(pend, states, rtol)])
-        # Taylor order 12 (the first tolerance below order 11's range), its own floor beside it
-        (t_fast12, *_), (t_hy12, _) = interleaved_best([fast_variant(TOL12), lambda: heyoka_floor(pend, states, TOL12)])
+        # Taylor order 11 (the default until session 11), its own floor beside it
+        (t_fast11, *_), (t_hy11, _) = interleaved_best([fast_variant(TOL11), lambda: heyoka_floor(pend, states, TOL11)])
         t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
         per = states.shape[0] / npts  # trajectories per point (5 unless a neighbour left the shell)
         rows.append({
             "sigma": sigma, "H0": energy, "points": npts,
             "scipy_ms": 1e3 * t_sp * per, "paper_ms": 1e3 * t_paper / npts, "fast_ms": 1e3 * t_fast / npts,
-            "fast_2e-9_ms": 1e3 * t_fast12 / npts, "floor_heyoka_2e-9_ms": 1e3 * t_hy12 / npts,
+            "fast_5e-8_ms": 1e3 * t_fast11 / npts, "floor_heyoka_5e-8_ms": 1e3 * t_hy11 / npts,
             "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
             "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
@@ -384,8 +388,8 @@ def part_cost():
     lines.append("(times per point; nfev/steps per trajectory; SciPy: one trajectory timed once, times the "
                  "trajectories per point)\n")
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
-    tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms", "fast_2e-9_ms",
-             "floor_heyoka_2e-9_ms", "fast_1e-10_ms"]].mul(t.points, axis=0).sum()
+    tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms", "fast_5e-8_ms",
+             "floor_heyoka_5e-8_ms", "fast_1e-10_ms"]].mul(t.points, axis=0).sum()
     n = t.points.sum()
     lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
                  f"per point, the panels and the states at the quadrature nodes (on the steps' Taylor polynomials) "
@@ -401,18 +405,20 @@ def part_cost():
     lines.append(f"targets: scipy/fast >= 400 ({'met' if tot.scipy_ms / tot.fast_ms >= 400 else 'NOT met'}), "
                  f"paper/fast >= 3 ({'met' if tot.paper_ms / tot.fast_ms >= 3 else 'NOT met'}), "
                  f"fast/floor <= 1.5 ({'met' if tot.fast_ms / tot.floor_heyoka_ms <= 1.5 else 'NOT met'})\n")
-    lines.append(f"at tol 2e-9 (Taylor order 12, where the LD of all 16 regular orbits comes within 1e-8: "
-                 f"fast_ld_accuracy.txt): fast {tot['fast_2e-9_ms'] / n:.4g} ms/point ({tot['fast_2e-9_ms'] / tot.fast_ms:.2f}x "
-                 f"tol 1e-8), paper@1e-8/fast@2e-9 {tot.paper_ms / tot['fast_2e-9_ms']:.2f}x, fast/heyoka floor at 2e-9 "
-                 f"{tot['fast_2e-9_ms'] / tot['floor_heyoka_2e-9_ms']:.2f}x; at tol 1e-10 (order 13) "
+    lines.append(f"the fast mode at tol 1e-8 integrates at Taylor order {fast.taylor_order(rtol)} (heyoka tolerance "
+                 f"{fast.heyoka_tolerance(rtol):.3g}); at tol 5e-8 (Taylor order {fast.taylor_order(TOL11)}, its order at 1e-8 "
+                 f"until session 11, where regular orbits' LDs were off by up to 1.4e-7: fast_ld_accuracy.txt): fast "
+                 f"{tot['fast_5e-8_ms'] / n:.4g} ms/point ({tot['fast_5e-8_ms'] / tot.fast_ms:.2f}x tol 1e-8), paper@1e-8/fast@5e-8 "
+                 f"{tot.paper_ms / tot['fast_5e-8_ms']:.2f}x, fast/heyoka floor at 5e-8 "
+                 f"{tot['fast_5e-8_ms'] / tot['floor_heyoka_5e-8_ms']:.2f}x; at tol 1e-10 (order {fast.taylor_order(1e-10)}) "
                  f"{tot['fast_1e-10_ms'] / n:.4g} ms/point ({tot['fast_1e-10_ms'] / tot.fast_ms:.2f}x)\n")
     write("cost", lines)
 
 
 #: Candidate resolutions of the settings part (panel width in Taylor steps, nodes, Jacobi nodes).
 SETTINGS = [(6.0, 6, 8), (5.0, 6, 8), (4.0, 6, 8), (3.5, 6, 8), (3.0, 6, 8), (2.0, 6, 8), (2.0, 8, 8)]
-#: One tolerance per Taylor order 11, 12, 13, 15 (heyoka's tolerance sets only the order).
-SETTINGS_TOLS = (1e-8, 2e-9, 1e-10, 1e-12)
+#: One tolerance per Taylor order 11, 12, 13, 15 (``fast.taylor_order``; the order alone sets the trajectory).
+SETTINGS_TOLS = (TOL11, 1e-8, 1e-9, 1e-11)
 
 
 def part_settings():

@@ -137,8 +137,10 @@ def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, 
     p : float
         Exponent of the p-norm integrand, :math:`0 < p \le 1` (paper: 1/2).
     rtol, atol : float
-        Tolerances: of the DOP853 error control in the paper's mode (paper: 1e-8); the fast
-        mode's Taylor integrator takes the single tolerance ``min(rtol, atol)``.
+        Tolerances: of the DOP853 error control in the paper's mode (paper: 1e-8); in the fast
+        mode ``min(rtol, atol)`` is a target for the LD's relative error, and its Taylor
+        integrator runs one order above heyoka's own choice for it
+        (:func:`ldpend.fast.heyoka_tolerance`).
     mode : {"fast", "paper"}
         How the integral is computed (see the module docstring).
     angles : {"wrapped", "raw"}

@@ -28,12 +28,15 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    polynomial and integrates the pieces with Gauss--Jacobi rules that carry the
    :math:`|t - t_0|^p` cusp (any :math:`0 < p \le 1`).
 
-heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it);
-this mode uses ``min(rtol, atol)``.  It sets only the Taylor order, ceil(1 - ln(tol) / 2)
-(:func:`taylor_order`; the step sizes follow from the Taylor coefficients), so all tolerances
-of one order give the same trajectory: order 11 from 2.1e-9 to 1.2e-8, where the LD of a
-regular orbit is within 1.4e-7 of converged on the benchmark's 16, and order 12 from 2.8e-10 to
-2.1e-9 (within 4.0e-9, for 16 % more time at tol 2e-9).  The integration statistics report Taylor steps in place of
+The mode's tolerance is ``tol = min(rtol, atol)``, a target for the LD's relative error.
+heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it)
+that sets only its Taylor order, ceil(1 - ln(tol) / 2) (the step sizes follow from the Taylor
+coefficients, so all tolerances of one order give the same trajectory).  At heyoka's own order
+for ``tol`` the LD of a regular orbit comes out about ten times less accurate than ``tol`` (order
+11 at 1e-8: within 1.4e-7 of converged on the benchmark's 16 regular orbits), so this mode
+integrates one order higher: at heyoka tolerance ``tol * exp(-2)`` (:func:`heyoka_tolerance`,
+:func:`taylor_order`; order 12 at 1e-8, where those 16 LDs come within 5.3e-9; issue 3, session
+11).  The integration statistics report Taylor steps in place of
 right-hand-side evaluations (``nfev``: steps, ``naccept``: steps, ``nreject``: 0; a Taylor step
 is never rejected).  Accuracy and cost against the paper's mode, SciPy and a converged reference:
 ``benchmarks/fast_ld.py``.
@@ -57,8 +60,8 @@ from . import _quadrature as _q
 from .integrate import MAX_STEPS, NOT_FINITE, SUCCESS
 from .model import _energy_batch
 
-__all__ = ["integrate_ld_fast", "quadrature", "resolution", "taylor_order", "reference_ld", "convergence_table", "BATCH", "N_NODES",
-           "N_JACOBI", "PANEL_STEPS", "RESOLUTION"]
+__all__ = ["integrate_ld_fast", "quadrature", "resolution", "taylor_order", "heyoka_tolerance", "reference_ld",
+           "convergence_table", "BATCH", "N_NODES", "N_JACOBI", "PANEL_STEPS", "RESOLUTION"]
 
 #: Trajectories per heyoka batch integrator (SIMD lanes; 4 doubles fill an AVX2 register).
 BATCH = 4
@@ -68,17 +71,17 @@ N_NODES = 6
 N_JACOBI = 8
 #: Base panel width in mean Taylor steps, estimated on the first ``PILOT_TIME`` time units
 #: (likewise; a base panel with more steps than ``SPLIT * PANEL_STEPS`` is cut up, see :data:`SPLIT`).
-PANEL_STEPS = 5.0
+PANEL_STEPS = 4.0
 #: The quadrature's resolution by Taylor order: rows ``(max_order, panel_steps, n_nodes, n_jacobi)``;
-#: the first row with ``order <= max_order`` applies, ``order`` being heyoka's for the tolerance,
-#: ceil(1 - ln(tol) / 2): 11 for tol in [2.1e-9, 1.2e-8), 12 down to 2.8e-10, 13 down to 3.8e-11.
-#: (heyoka's tolerance sets only the order; the step size follows from the Taylor coefficients,
-#: so tolerances of the same order give the same trajectory.)  Chosen, as the cheapest rows that
-#: keep the quadrature's own error below the integration's, on the 32 regular orbits of
-#: ``benchmarks/fast_ld.py`` (its POINTS and HOLDOUT; issue 3, session 10, base panels cut by
-#: :data:`SPLIT`): ``benchmarks/results/fast_ld_settings.txt``.  (Session 9 chose 4 steps at order
-#: 11 on POINTS alone, without the cut; HOLDOUT then showed quadrature errors of 8e-7.)
-RESOLUTION = ((11, PANEL_STEPS, N_NODES, N_JACOBI), (12, 3.5, 6, 8), (13, 3.0, 6, 8), (10**9, 2.0, 8, 8))
+#: the first row with ``order <= max_order`` applies, ``order`` being the mode's at the tolerance
+#: (:func:`taylor_order`): 11 for tol in [1.6e-8, 8.9e-8), 12 (the default, 1e-8) down to 2.1e-9,
+#: 13 down to 2.8e-10.  Chosen, as the cheapest rows that keep the quadrature's own error below
+#: the integration's, on the 32 regular orbits of ``benchmarks/fast_ld.py`` (its POINTS and
+#: HOLDOUT; base panels cut by :data:`SPLIT`): ``benchmarks/results/fast_ld_settings.txt``.
+#: (Session 9 chose 4 steps at order 11 on POINTS alone, without the cut; HOLDOUT then showed
+#: quadrature errors of 8e-7.  Order 12 had panels of 3.5 steps until session 11, when it became
+#: the default: 4 steps meet the rule there too, and cost 5 % less.)
+RESOLUTION = ((11, 5.0, 6, 8), (12, PANEL_STEPS, N_NODES, N_JACOBI), (13, 3.0, 6, 8), (10**9, 2.0, 8, 8))
 _override = {}  # set by quadrature()
 #: Panel counts are rounded up to a multiple of this (see :func:`_batch`).
 PANEL_QUANTUM = 64
@@ -111,7 +114,7 @@ def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
 
 def resolution(tol):
     """``(panel_steps, n_nodes, n_jacobi)`` of the quadrature at tolerance ``tol``: the row of
-    :data:`RESOLUTION` for heyoka's Taylor order at ``tol``, with the values fixed by
+    :data:`RESOLUTION` for the Taylor order at ``tol`` (:func:`taylor_order`), with the values fixed by
     :func:`quadrature` in its place."""
     order = taylor_order(tol)
     for max_order, panel_steps, n_nodes, n_jacobi in RESOLUTION:
@@ -121,11 +124,18 @@ def resolution(tol):
             int(_override.get("n_jacobi", n_jacobi)))
 
 
+def heyoka_tolerance(tol):
+    """heyoka's tolerance in the fast mode at tolerance ``tol = min(rtol, atol)``: ``tol * exp(-2)``,
+    so that heyoka's order is one more than its own rule gives at ``tol`` (see the module docstring)."""
+    return tol * math.exp(-2.0)
+
+
 def taylor_order(tol):
-    """heyoka's Taylor order at tolerance ``tol``: ceil(1 - ln(tol) / 2), heyoka's own rule
-    (``tests/test_fast.py`` checks it against heyoka's integrators on both sides of the tolerances
-    where the order changes)."""
-    return math.ceil(-math.log(tol) / 2 + 1)
+    """The fast mode's Taylor order at tolerance ``tol``: heyoka's own rule, ceil(1 - ln(t) / 2),
+    at its tolerance ``t = heyoka_tolerance(tol)``; one more than heyoka's order at ``tol`` itself
+    (``tests/test_fast.py`` checks it against heyoka's integrators on both sides of the
+    tolerances where the order changes)."""
+    return math.ceil(-math.log(heyoka_tolerance(tol)) / 2 + 1)
 
 
 _local = threading.local()  # one integrator per (thread, tolerance); freed with its thread
@@ -145,7 +155,8 @@ def _system(hy):
 
 
 def _integrator(tol):
-    """This thread's heyoka batch integrator for ``tol`` (heyoka caches the compiled code per process)."""
+    """This thread's heyoka batch integrator at heyoka tolerance ``tol`` (heyoka caches the compiled
+    code per process)."""
     cache = _local.__dict__.setdefault("integrators", {})
     ta = cache.get(tol)
     if ta is None:
@@ -242,7 +253,7 @@ def _panel_grid(pilot_steps, tau, t_pilot, panel_steps, quantum):
 #: at most ``SPLIT * panel_steps`` of the lane's Taylor steps (counted over the base panel,
 #: fractionally: a step half inside counts one half), and at most ``M_MAX``.  Without it, an orbit
 #: whose Taylor step varies 14-fold along it (alpha = 2, sigma = 1/4) misses its converged LD by more
-#: than 1e-7 at tol 2e-9, panels of a few *mean* steps holding many more in its fast phases
+#: than 1e-7 at tol 1e-8 and 2e-9, panels of a few *mean* steps holding many more in its fast phases
 #: (``tests/test_fast.py::test_panels_follow_the_step_size``; ``benchmarks/fast_ld.py --part holdout``).
 SPLIT = 1.5
 M_MAX = 64
@@ -561,7 +572,8 @@ _HS_STATUS = np.array([SUCCESS, MAX_STEPS, NOT_FINITE], dtype=np.int64)
 
 
 def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
-    """LD, final state, status and steps of one batch of ``BATCH`` states (runs in a worker thread);
+    """LD, final state, status and steps of one batch of ``BATCH`` states at heyoka tolerance ``tol``
+    (runs in a worker thread);
     the lanes from ``n_active`` on only pad the batch (no quadrature: their LD comes out 0).
 
     Each lane has its own base panels, ``n_j`` of width ``tau / n_j``, ``n_j`` set by its own pilot
@@ -633,14 +645,16 @@ def _python_step(ta):
 def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=None):
     """Fast-mode LD of each state (already validated, shape (n, 4)).
 
-    Batches of ``BATCH`` states run in ``workers`` threads (default: numba's thread count; heyoka
-    and the quadrature kernel release the GIL).  Returns ``(ld, final, stats, energy_drift)`` as
-    :func:`ldpend.descriptors.integrate_ld`.
+    ``tol``: the mode's tolerance, ``min(rtol, atol)`` (heyoka integrates at
+    :func:`heyoka_tolerance` of it).  Batches of ``BATCH`` states run in ``workers`` threads
+    (default: numba's thread count; heyoka and the quadrature kernel release the GIL).  Returns
+    ``(ld, final, stats, energy_drift)`` as :func:`ldpend.descriptors.integrate_ld`.
     """
     from concurrent.futures import ThreadPoolExecutor
 
     n = states.shape[0]
     panel_steps, n_nodes, n_jacobi = resolution(tol)
+    tol = heyoka_tolerance(tol)
     xn, wn, _, hinv, tx, tw = _q.rules(n_nodes, n_jacobi, p)
     rules = (xn, wn, hinv, tx, tw, panel_steps)
     blocks = []
@@ -682,7 +696,7 @@ def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=No
 
 #: The resolution of the converged reference (:func:`reference_ld`).
 REFERENCE_QUADRATURE = dict(panel_steps=1.0, n_nodes=12, n_jacobi=16)
-#: Its tolerance.
+#: Its tolerance (Taylor order 20; 19 before issue 3's session 11, the LDs within 7e-12 of each other).
 REFERENCE_TOL = 1e-15
 
 

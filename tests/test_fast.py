@@ -14,7 +14,8 @@ from ldpend import _quadrature as Q
 from ldpend import fast
 from ldpend.model import rhs_kernel
 
-# Converged LDs (tau = 700, p = 1/2) of two regular orbits: the fast mode at tol 1e-15 with the fine
+# Converged LDs (tau = 700, p = 1/2) of two regular orbits: the fast mode at tol 1e-15 (Taylor order
+# 19 until issue 3's session 11, 20 since: within 7e-12 of these values) with the fine
 # quadrature of benchmarks/fast_ld.py (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).
 # A second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node rules) agrees to 3e-11 and the
 # paper's mode at rtol 1e-13 (DOP853, a different integrator and quadrature) to 7e-8 and 3e-8
@@ -212,20 +213,30 @@ def test_careful_batch_equals_one_at_a_time(seed, nc, p):
     assert all(math.isfinite(v) and v > 0.0 for v in alone)
 
 
-@pytest.mark.parametrize("tol", [1e-8, 2.1e-9, 2.0e-9, 3e-10, 2.7e-10, 1e-10, 3.7e-11, 1e-12, 1e-15])
-def test_taylor_order_is_heyokas(tol):
-    """The quadrature's resolution follows heyoka's order (fast.RESOLUTION): the rule that
-    predicts it must be heyoka's, including next to the tolerances where it changes."""
+@pytest.mark.parametrize("heyoka_tol", [1e-8, 2.1e-9, 2.0e-9, 3e-10, 2.7e-10, 1e-10, 3.7e-11, 1e-12, 1e-15])
+def test_taylor_order_is_heyokas(heyoka_tol):
+    """The quadrature's resolution follows the order (fast.RESOLUTION): the rule that predicts it
+    must be heyoka's at the tolerance the mode gives heyoka, including next to the tolerances
+    where it changes (heyoka tolerances on both sides of them, mapped back to the mode's)."""
     import heyoka as hy
 
     x, v = hy.make_vars("x", "v")
-    assert fast.taylor_order(tol) == hy.taylor_adaptive([(x, v), (v, -x)], [0.0, 1.0], tol=tol).order
+    tol = heyoka_tol * math.exp(2.0)
+    want = hy.taylor_adaptive([(x, v), (v, -x)], [0.0, 1.0], tol=fast.heyoka_tolerance(tol)).order
+    assert fast.taylor_order(tol) == want
+    assert hy.taylor_adaptive([(x, v), (v, -x)], [0.0, 1.0], tol=tol).order == want - 1  # one order above heyoka's
+
+
+def test_the_default_tolerance_integrates_at_order_12():
+    assert fast.heyoka_tolerance(1e-8) == pytest.approx(1e-8 * math.exp(-2.0), rel=1e-15)
+    assert [fast.taylor_order(t) for t in (5e-8, 1e-8, 1e-9, 1e-10)] == [11, 12, 13, 14]
 
 
 def test_resolution_follows_the_order():
-    assert fast.resolution(1e-8) == (fast.PANEL_STEPS, fast.N_NODES, fast.N_JACOBI)
-    assert fast.resolution(2e-9) == (3.5, 6, 8)  # order 12
-    assert fast.resolution(1e-10) == (3.0, 6, 8)  # order 13
+    assert fast.resolution(1e-8) == (fast.PANEL_STEPS, fast.N_NODES, fast.N_JACOBI) == (4.0, 6, 8)  # order 12
+    assert fast.resolution(5e-8) == (5.0, 6, 8)  # order 11
+    assert fast.resolution(1e-9) == (3.0, 6, 8)  # order 13
+    assert fast.resolution(1e-10) == (2.0, 8, 8)  # order 14
     assert fast.resolution(1e-12) == (2.0, 8, 8)
     with fast.quadrature(n_nodes=12):
         assert fast.resolution(1e-8) == (fast.PANEL_STEPS, 12, fast.N_JACOBI)
@@ -238,9 +249,10 @@ def test_resolution_follows_the_order():
 # ---------------------------------------------------------------- the LD against converged references
 
 def test_fast_ld_against_converged_reference(references):
-    """Measured: 6e-11 and 4.9e-8 at tol 1e-8 (Taylor order 11), 1.5e-10 and 3.7e-9 at 2e-9 (order
-    12), 1.0e-10 and 6e-10 at 1e-10; the paper's mode at 1e-8 is off by 3e-5 and 3e-4."""
-    for (pend, s, ref), bound8, bound_tight in zip(references, (1e-9, 2e-7), (1e-9, 1e-8)):
+    """Measured: 2.9e-10 and 4.1e-9 at tol 1e-8 (Taylor order 12), 9.7e-11 and 1.1e-9 at 2e-9 (order
+    13), 3.4e-11 and 9e-14 at 1e-10 (order 14); the paper's mode at 1e-8 is off by 3e-5 and 3e-4.
+    (At order 11, the default before issue 3's session 11, 6e-11 and 4.9e-8.)"""
+    for (pend, s, ref), bound8, bound_tight in zip(references, (1e-9, 1e-8), (1e-9, 1e-8)):
         ld8 = L.lagrangian_descriptor(pend, s, mode="fast")[0]
         assert abs(ld8 / ref - 1) < bound8
         for tol in (2e-9, 1e-10):
@@ -262,11 +274,11 @@ def test_the_ld_converges_with_the_tolerance(references):
 
 
 def test_default_quadrature_is_converged(references):
-    """The quadrature of order 11 (the default tolerance) on its own: at tol 1e-15, where the
-    integration's error is negligible; measured 1.7e-8 on the second orbit, below the
-    integration's error at tol 1e-8 there (4.9e-8; fast.RESOLUTION keeps the quadrature's own
-    error below the integration's)."""
-    for (pend, s, ref), bound in zip(references, (1e-9, 4e-8)):
+    """The quadrature of order 12 (the default tolerance) on its own: at tol 1e-15, where the
+    integration's error is negligible; measured 1.6e-10 and 1.3e-9, below the integration's error
+    at tol 1e-8 on the second orbit (4.1e-9; fast.RESOLUTION keeps the quadrature's own error
+    below the integration's)."""
+    for (pend, s, ref), bound in zip(references, (1e-9, 3e-9)):
         with fast.quadrature(*fast.resolution(1e-8)):
             ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
         assert abs(ld / ref - 1) < bound
@@ -274,18 +286,18 @@ def test_default_quadrature_is_converged(references):
 
 def test_panels_follow_the_step_size():
     """An orbit whose Taylor step varies 14-fold along it (alpha = 2, sigma = 1/4; one of
-    benchmarks/fast_ld.py's HOLDOUT): with base panels of 4 *mean* steps alone, the LD missed the
-    converged one by 3.7e-7 at tol 2e-9 and 1e-7 at 1e-10 (panels of 15 steps in the fast phases);
-    with the base panels cut where the steps are short (fast.SPLIT) it is within 1e-9 (measured
-    8e-10 and 5e-10)."""
+    benchmarks/fast_ld.py's HOLDOUT): with base panels of 4 *mean* steps alone, the LD misses the
+    converged one by 4.0e-7 at tol 1e-8 and 1.0e-7 at 2e-9 (panels of 15 steps in the fast phases);
+    with the base panels cut where the steps are short (fast.SPLIT) it is within 5e-9 (measured
+    2.4e-9 and 2.7e-10)."""
     pend, s = _state(2.0, 0.25, 7.0, 1.4674, -4.5672)
     ref = fast.reference_ld(pend, s)[0]
-    for tol in (2e-9, 1e-10):
+    for tol in (1e-8, 2e-9):
         ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
         assert abs(ld / ref - 1) < 5e-9
     saved, fast.SPLIT = fast.SPLIT, 1e9  # no cut: the old panels
     try:
-        coarse = L.lagrangian_descriptor(pend, s, mode="fast", rtol=2e-9, atol=2e-9)[0]
+        coarse = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-8, atol=1e-8)[0]
     finally:
         fast.SPLIT = saved
     assert abs(coarse / ref - 1) > 1e-7

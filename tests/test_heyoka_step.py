@@ -9,7 +9,8 @@ from ldpend import fast
 
 
 def _integrator():
-    return fast._integrator(1e-8)
+    """heyoka's integrator of the fast mode at its default tolerance, 1e-8."""
+    return fast._integrator(fast.heyoka_tolerance(1e-8))
 
 
 def _batch_state(pend, energy, seed):
