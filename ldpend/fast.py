@@ -270,9 +270,10 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, t
 @nb.njit(cache=True, error_model="numpy")
 def _panels_6_8(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work):
     """:func:`_panels_sized` for 6 nodes and 8-node Jacobi rules (the default resolution up to Taylor
-    order 13), compiled with the sizes as constants: the quadrature takes 16 % less time than in
-    :func:`_panels`, bit for bit the same (issue 3, session 11), for about 50 s more compilation
-    on first use (``n_nodes`` and ``n_jacobi`` must be 6 and 8)."""
+    order 13), compiled with the sizes as constants: the quadrature took 16 % less time than in
+    :func:`_panels` on the benchmark's points, bit for bit the same (issue 3, session 11;
+    ``tests/test_heyoka_step.py`` checks the equality); its compilation is dearer (a first
+    fast-mode call compiles in 71 s instead of 53).  ``n_nodes`` and ``n_jacobi`` must be 6 and 8."""
     _panels_sized(st, k0, k1, n_panels, halves, 6, 8, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
 
 
@@ -417,9 +418,10 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
     the lane's quadrature queue with the states at their nodes, evaluated on the Taylor polynomial of
     the step that holds each node; when a lane's queue is full, every lane's queue goes to the
     quadrature (:func:`_panels`: each lane's sub-panels added to its LD one at a time, in order,
-    so that its LD does not depend on the other lanes).  (One function, without inlined helpers:
-    numba counts references to every array an inlined helper takes, at every step; a stack-sampling
-    profile in issue 3, session 10, put a third of the kernel's time there.)
+    so that its LD does not depend on the other lanes).  (No inlined helpers in the loop over the
+    steps: numba counts references to every array an inlined helper takes, at every call; a
+    stack-sampling profile in issue 3, session 10, put a third of the kernel's time there.  This
+    body itself is inlined once into each kernel.)
     ``panels_f``: :func:`_panels` or :func:`_panels_6_8` (the kernels :func:`_run_batch` and
     :func:`_run_batch_6_8` pass it; a function passed to an inlined body is resolved at compile
     time, so both kernels are cached).
