@@ -92,7 +92,9 @@ def _parser():
     _add_model(ind)
     _add_points(ind)
     ind.add_argument("--tau", type=_float("tau"), default=700.0, help="integration time τ")
-    ind.add_argument("--rtol", type=_float("rtol"), default=1e-8, help="relative tolerance of DOP853")
+    ind.add_argument("--rtol", type=_float("rtol"), default=1e-8,
+                     help="relative tolerance of DOP853 (paper mode); in the fast mode min(rtol, atol) is "
+                          "the target for the LD's relative error")
     ind.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
     ind.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance σ_i")
     ind.add_argument("--p", type=_float("p"), default=0.5, help="exponent of the LD p-norm, 0 < p <= 1")
@@ -169,7 +171,8 @@ def _parser():
     sw.add_argument("--chunk-size", type=int, default=None, help="points per task (default: the profile's)")
     sw.add_argument("--seed", type=int, default=0, help="sweep seed (task seeds derive from it)")
     sw.add_argument("--tau", type=_float("tau"), default=700.0, help="integration time τ")
-    sw.add_argument("--rtol", type=_float("rtol"), default=1e-8, help="relative tolerance")
+    sw.add_argument("--rtol", type=_float("rtol"), default=1e-8,
+                    help="relative tolerance (of DOP853; in the fast mode, with atol, the LD's error target)")
     sw.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
     sw.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance")
     sw.add_argument("--p", type=_float("p"), default=0.5, help="LD exponent")
