@@ -26,7 +26,8 @@ cost
     the fast mode's time into integration, dense output and quadrature.
     The fast mode is also timed at tol 5e-8 (``TOL11``: Taylor order 11, its default until
     session 11, when the tolerance 1e-8 moved to order 12; beside heyoka's floor at that
-    tolerance) and 1e-10.
+    tolerance) and 1e-10, and at 1e-8 with the kernel for any resolution (``fast_generic``:
+    what compiling the quadrature for the default resolution's sizes saves).
 settings
     The quadrature's resolution (panel width in Taylor steps, Gauss--Legendre nodes, Jacobi
     nodes; ``ldpend.fast.quadrature``) against its cost per point and the LD error of the
@@ -346,6 +347,19 @@ def without_quadrature():
         fast._SKIP_QUADRATURE = False
 
 
+@contextlib.contextmanager
+def generic_kernel():
+    """The fast mode with the kernel for any resolution (``fast._run_batch``) in place of the one
+    compiled for the default resolution's sizes (``fast._run_batch_6_8``): what the constant sizes
+    save (the two give the same LDs bit for bit, ``tests/test_heyoka_step.py``)."""
+    saved = fast._kernel_for
+    fast._kernel_for = lambda n_nodes, n_jacobi: fast._run_batch
+    try:
+        yield
+    finally:
+        fast._kernel_for = saved
+
+
 def part_cost():
     numba.set_num_threads(1)
     rtol = 1e-8
@@ -358,17 +372,19 @@ def part_cost():
         pend = L.DoublePendulum(alpha, sigma)
         states = np.concatenate([five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)])
         npts = len(g)
-        def fast_variant(rtol_, dense_only=False):
+        def fast_variant(rtol_, dense_only=False, generic=False):
             def run():
-                with without_quadrature() if dense_only else contextlib.nullcontext():
+                with without_quadrature() if dense_only else contextlib.nullcontext(), \
+                        generic_kernel() if generic else contextlib.nullcontext():
                     return _timed(integrate_ld, pend, states, "fast", rtol_)
             return run
 
         (t_paper, _, st_paper, _), (t_fast, _, st_fast, _), (t_hy, steps_hy) = interleaved_best([
             lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
             lambda: heyoka_floor(pend, states, rtol)])
-        (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop) = interleaved_best([
-            fast_variant(1e-10), fast_variant(rtol, dense_only=True), lambda: dop853_floor(pend, states, rtol)])
+        (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop), (t_generic, *_) = interleaved_best([
+            fast_variant(1e-10), fast_variant(rtol, dense_only=True), lambda: dop853_floor(pend, states, rtol),
+            fast_variant(rtol, generic=True)])
         # Taylor order 11 (the default until session 11), its own floor beside it
         (t_fast11, *_), (t_hy11, _) = interleaved_best([fast_variant(TOL11), lambda: heyoka_floor(pend, states, TOL11)])
         t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
@@ -378,6 +394,7 @@ def part_cost():
             "scipy_ms": 1e3 * t_sp * per, "paper_ms": 1e3 * t_paper / npts, "fast_ms": 1e3 * t_fast / npts,
             "fast_5e-8_ms": 1e3 * t_fast11 / npts, "floor_heyoka_5e-8_ms": 1e3 * t_hy11 / npts,
             "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
+            "fast_generic_ms": 1e3 * t_generic / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
             "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
             "nfev_scipy": nfev_sp, "nfev_paper": st_paper[:, 1].mean(), "steps_fast": st_fast[:, 1].mean(),
@@ -389,13 +406,17 @@ def part_cost():
                  "trajectories per point)\n")
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
     tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms", "fast_5e-8_ms",
-             "floor_heyoka_5e-8_ms", "fast_1e-10_ms"]].mul(t.points, axis=0).sum()
+             "floor_heyoka_5e-8_ms", "fast_1e-10_ms", "fast_generic_ms"]].mul(t.points, axis=0).sum()
     n = t.points.sum()
     lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
                  f"per point, the panels and the states at the quadrature nodes (on the steps' Taylor polynomials) "
                  f"{(tot.dense_only_ms - tot.floor_heyoka_ms) / n:.3g} ms (dense_only = fast mode without its "
                  f"quadrature: {tot.dense_only_ms / tot.floor_heyoka_ms:.2f}x the bare flow), the quadrature "
-                 f"{(tot.fast_ms - tot.dense_only_ms) / n:.3g} ms\n")
+                 f"{(tot.fast_ms - tot.dense_only_ms) / n:.3g} ms; with the kernel for any resolution "
+                 f"(fast_generic: fast._run_batch, the sizes not compile-time constants) the fast mode takes "
+                 f"{tot.fast_generic_ms / n:.3g} ms, its quadrature {(tot.fast_generic_ms - tot.dense_only_ms) / n:.3g} ms "
+                 f"(the constant sizes: {100 * (1 - (tot.fast_ms - tot.dense_only_ms) / (tot.fast_generic_ms - tot.dense_only_ms)):.0f} % "
+                 f"less quadrature time)\n")
     lines.append(f"\nall {n} points: mean ms/point  scipy {tot.scipy_ms / n:.4g}, paper {tot.paper_ms / n:.4g}, "
                  f"fast {tot.fast_ms / n:.4g}, heyoka floor {tot.floor_heyoka_ms / n:.4g}, dop853 floor "
                  f"{tot.floor_dop853_ms / n:.4g}\n")

@@ -489,7 +489,8 @@ def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
     ``n``, ``nd``, ``nq``: ``xn.size``, ``datas.shape[1]`` and ``tx.shape[1]``, as arguments so
     that a caller can pass them as constants: compiled for constant sizes (its loops then have
     known trip counts, which LLVM unrolls and vectorizes), the quadrature of the fast mode took
-    16 % less time in issue 3, session 11 (``ldpend.fast._panels_6_8``).
+    13 % less time in issue 3, session 11 (``ldpend.fast._panels_6_8``; the ``fast_generic`` column of
+    ``benchmarks/fast_ld.py --part cost``).
     """
     coefs, work, ev, items, n_items, fw, iw, rule_work, scan, flagged, out = ws
     sx = scan[0]
