@@ -349,6 +349,14 @@ def _reach(ev, ne, x, left, skip_zero_at_x):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+def _s_shape_possible(fa, da, fb, db, h):
+    """:func:`_hidden_pair`'s first test on a scan interval of width ``h`` (no division: it runs
+    on every interval): P' keeps its sign at both ends, but the cubic's derivative may not."""
+    ch = 6.0 * (fb - fa) - 3.0 * (da + db) * h  # c h
+    return (da * db > 0.0) & (ch * da < 0.0) & (abs(db - da) * h < abs(ch))
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _hidden_pair(xa, fa, da, xb, fb, db):
     """Where to split the scan interval [xa, xb] when P' may vanish twice inside it (NaN if not).
 
@@ -360,11 +368,10 @@ def _hidden_pair(xa, fa, da, xb, fb, db):
     Split at xa + s* (xb - xa), the cubic's inflection point, each half then has one of them.
     """
     h = xb - xa
-    ch = 6.0 * (fb - fa) - 3.0 * (da + db) * h  # c h
     # one branch, rarely taken, and no division before it (the test runs on every scan interval)
-    if not ((da * db > 0.0) & (ch * da < 0.0) & (abs(db - da) * h < abs(ch))):
+    if not _s_shape_possible(fa, da, fb, db, h):
         return np.nan
-    c = ch / h
+    c = (6.0 * (fb - fa) - 3.0 * (da + db) * h) / h
     s = 0.5 + 0.5 * (db - da) / c
     qs = da + (db - da) * s + c * s * (1.0 - s)
     if (qs > 0.0) == (da > 0.0):
@@ -405,6 +412,16 @@ def _quadratic_zero(xa, fa, da, xb, fb, db, x_secant):
         der = db - da + c * (1.0 - 2.0 * s)
         s = s - val / der if der != 0.0 else -1.0
     return xa + s * h if 0.0 < s < 1.0 else x_secant
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _scan_item_possible(fa, da, fb, db):
+    """True exactly where :func:`_scan_step` records an item on an interval with these end values
+    (its three cases, written without branches): elsewhere it does nothing."""
+    pa = fa > 0.0
+    qa = da > 0.0
+    return (fa == 0.0) | ((fb != 0.0) & (pa != (fb > 0.0))) | (
+        (fb != 0.0) & (da != 0.0) & (db != 0.0) & (qa != (db > 0.0)) & (qa != pa))
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -537,8 +554,9 @@ def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
         rd = 2 + 2 * c
         ni = 0
         # the scan points (x, P, P') of this interpolant, then the intervals that may hold an
-        # item: _hidden_pair's and _scan_step's tests, written without branches, are true on
-        # few of them; on the others both do nothing, so only the flagged ones run
+        # item: _s_shape_possible (_hidden_pair's first test) and _scan_item_possible (where
+        # _scan_step records one), both without branches, are true on few of them; on the others
+        # both functions do nothing, so only the flagged ones run
         for q in range(n_pts):
             if q < nm:
                 sx[q] = work[0, q]
@@ -559,13 +577,7 @@ def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
             da = sd[q - 1]
             fb = sf[q]
             db = sd[q]
-            h = sx[q] - sx[q - 1]
-            ch = 6.0 * (fb - fa) - 3.0 * (da + db) * h
-            pa = fa > 0.0
-            qa = da > 0.0
-            flag = (fa == 0.0) | ((fb != 0.0) & (pa != (fb > 0.0))) | (
-                (fb != 0.0) & (da != 0.0) & (db != 0.0) & (qa != (db > 0.0)) & (qa != pa)) | (
-                (da * db > 0.0) & (ch * da < 0.0) & (abs(db - da) * h < abs(ch)))
+            flag = _scan_item_possible(fa, da, fb, db) | _s_shape_possible(fa, da, fb, db, sx[q] - sx[q - 1])
             flagged[nflag] = q
             nflag += 1 if flag else 0
         for u in range(nflag):
