@@ -112,8 +112,32 @@ REF2 = dict(panel_steps=2.0, n_nodes=8, n_jacobi=12)
 
 def header(title):
     return (f"# {title}\n# ldpend {L.__version__}, numba {numba.__version__}, heyoka {_heyoka_version()}, "
-            f"{platform.processor() or platform.machine()}, {numba.get_num_threads()} numba thread(s), "
-            f"tau = {TAU:g}\n")
+            f"{cpu()}, {numba.get_num_threads()} numba thread(s), tau = {TAU:g}\n")
+
+
+def cpu():
+    """The processor, as precisely as /proc/cpuinfo names it (model name, family, model, clock):
+    the ratios between the modes depend on it (issue 3, session 12: on a 2.25 GHz family-23 model-49
+    AMD EPYC, Zen 2, the paper's mode took 1.9 times as long as on session 11's machine, the fast
+    mode 1.46 times), so every results file says which machine made it."""
+    fields = {}
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                key, _, value = line.partition(":")
+                key = key.strip()
+                if key in ("model name", "cpu family", "model", "cpu MHz") and key not in fields:
+                    fields[key] = value.strip()
+                if not line.strip() and fields:
+                    break
+    except OSError:
+        pass
+    name = fields.get("model name") or platform.processor() or platform.machine()
+    if "cpu family" in fields:
+        name += f" (family {fields['cpu family']}, model {fields.get('model', '?')})"
+    if "cpu MHz" in fields:
+        name += f" {float(fields['cpu MHz']) / 1000:.2f} GHz"
+    return name
 
 
 def _heyoka_version():

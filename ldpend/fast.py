@@ -576,7 +576,7 @@ _HS_STATUS = np.array([SUCCESS, MAX_STEPS, NOT_FINITE], dtype=np.int64)
 
 def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
     """LD, final state, status and steps of one batch of ``BATCH`` states at heyoka tolerance ``tol``
-    (runs in a worker thread);
+    (runs in a worker thread), with the quadrature's ``rules`` (:func:`_rules`);
     the lanes from ``n_active`` on only pad the batch (no quadrature: their LD comes out 0).
 
     Each lane has its own base panels, ``n_j`` of width ``tau / n_j``, ``n_j`` set by its own pilot
@@ -586,7 +586,6 @@ def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
     than that mean is cut into equal sub-panels (:data:`SPLIT`, :func:`_run_batch`).  A lane's
     result never depends on the other lanes.
     """
-    xn, wn, hinv, tx, tw, panel_steps = rules
     ta = _integrator(tol)
     y0 = np.empty((6, BATCH))
     y0[0] = np.cos(block[:, 0])
@@ -602,10 +601,31 @@ def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
     # heyoka's compiled step driven by numba (ldpend._heyoka_step); if it cannot be loaded, heyoka's
     # own ta.step behind the same C signature (slow: Python at every step; the same results)
     step_f = compiled[0] if compiled is not None else _python_step(ta)[1]
-    ld, final, lane_status, steps = _kernel_for(xn.size, tx.shape[1])(
-        step_f, y0, pars, ta.order, float(tau), min(tau, PILOT_TIME), panel_steps, PANEL_QUANTUM, SPLIT * panel_steps,
-        max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA, not _SKIP_QUADRATURE, n_active)
+    ld, final, lane_status, steps = _kernel_run(step_f, ta.order, y0, pars, pend, tau, p, max_steps, rules,
+                                                not _SKIP_QUADRATURE, n_active)
     return ld, final, _HS_STATUS[lane_status], steps
+
+
+def _rules(tol, p):
+    """The quadrature's rules at the mode's tolerance ``tol`` and exponent ``p`` (:func:`resolution`):
+    ``(xn, wn, hinv, tx, tw, panel_steps)``, as :func:`_batch` and :func:`_kernel_run` take them."""
+    panel_steps, n_nodes, n_jacobi = resolution(tol)
+    xn, wn, _, hinv, tx, tw = _q.rules(n_nodes, n_jacobi, p)
+    return xn, wn, hinv, tx, tw, panel_steps
+
+
+def _kernel_run(step_f, order, y0, pars, pend, tau, p, max_steps, rules, with_quadrature=True, n_active=BATCH,
+                kernel=None):
+    """``(ld, final, status, steps)`` of one batch by the kernel for the resolution of ``rules``
+    (:func:`_rules`; the kernel :func:`_kernel_for` picks, or ``kernel``), with heyoka's compiled step
+    at ``step_f`` of Taylor order ``order``; the rest of the kernel's arguments are this module's
+    constants (:data:`PILOT_TIME`, :data:`PANEL_QUANTUM`, :data:`SPLIT`, :data:`KAPPA`).  The status
+    codes are :mod:`ldpend._heyoka_step`'s."""
+    xn, wn, hinv, tx, tw, panel_steps = rules
+    kernel = kernel or _kernel_for(xn.size, tx.shape[1])
+    return kernel(step_f, y0, pars, order, float(tau), min(tau, PILOT_TIME), panel_steps, PANEL_QUANTUM,
+                  SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
+                  with_quadrature, n_active)
 
 
 _STEP_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
@@ -656,10 +676,8 @@ def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=No
     from concurrent.futures import ThreadPoolExecutor
 
     n = states.shape[0]
-    panel_steps, n_nodes, n_jacobi = resolution(tol)
+    rules = _rules(tol, p)
     tol = heyoka_tolerance(tol)
-    xn, wn, _, hinv, tx, tw = _q.rules(n_nodes, n_jacobi, p)
-    rules = (xn, wn, hinv, tx, tw, panel_steps)
     blocks = []
     for start in range(0, n, BATCH):
         lanes = min(BATCH, n - start)

@@ -32,18 +32,11 @@ def test_the_switch_turns_them_off(monkeypatch):
 
 def _kernel(pend, y0, tau=50.0, max_steps=10**6, with_quadrature=True, kernel=None):
     """The fast mode's kernel for the default resolution at tol 1e-8 (``fast._kernel_for``; or
-    ``kernel``) on one batch."""
-    from ldpend import _quadrature as Q
-
+    ``kernel``) on one batch, called as the fast mode calls it (``fast._kernel_run``)."""
     ta = _integrator()
-    f = hs.compiled_functions(ta)
-    panel_steps, n_nodes, n_jacobi = fast.resolution(1e-8)
-    xn, wn, _, hinv, tx, tw = Q.rules(n_nodes, n_jacobi, 0.5)
     pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH])
-    kernel = kernel or fast._kernel_for(n_nodes, n_jacobi)
-    return kernel(f[0], y0, pars, ta.order, tau, min(tau, fast.PILOT_TIME), panel_steps, fast.PANEL_QUANTUM,
-                  fast.SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, 0.5, pend.alpha, pend.beta, fast.KAPPA,
-                  with_quadrature, fast.BATCH)
+    return fast._kernel_run(hs.compiled_functions(ta)[0], ta.order, y0, pars, pend, tau, 0.5, max_steps,
+                            fast._rules(1e-8, 0.5), with_quadrature, fast.BATCH, kernel)
 
 
 @pytest.mark.parametrize("sigma,energy,seed", [(1.0, 20.0, 1), (8.0, -9.0, 2), (8.0, 100.0, 3)])
