@@ -119,7 +119,7 @@ def cpu():
     """The processor, as precisely as /proc/cpuinfo names it (model name, family, model, clock):
     the ratios between the modes depend on it (issue 3, session 12: on a 2.25 GHz family-23 model-49
     AMD EPYC, Zen 2, the paper's mode took 1.9 times as long as on session 11's machine, the fast
-    mode 1.46 times), so every results file says which machine made it."""
+    mode 1.45 times), so every results file says which machine made it."""
     fields = {}
     try:
         with open("/proc/cpuinfo") as fh:
