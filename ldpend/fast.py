@@ -271,8 +271,9 @@ def _panels(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, t
 def _panels_6_8(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work):
     """:func:`_panels_sized` for 6 nodes and 8-node Jacobi rules (the default resolution up to Taylor
     order 13), compiled with the sizes as constants: the quadrature takes 13 % less time than in
-    :func:`_panels` on the benchmark's points (``benchmarks/fast_ld.py --part cost``, its
-    ``fast_generic`` column), bit for bit the same (issue 3, session 11;
+    :func:`_panels` on the benchmark's points on session 11's machine, 9 % on session 12's
+    (``benchmarks/fast_ld.py --part cost``, its ``fast_generic`` column), bit for bit the same
+    (issue 3, session 11;
     ``tests/test_heyoka_step.py`` checks the equality); its compilation is dearer (a first
     fast-mode call compiles in 71 s instead of 53).  ``n_nodes`` and ``n_jacobi`` must be 6 and 8."""
     _panels_sized(st, k0, k1, n_panels, halves, 6, 8, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
