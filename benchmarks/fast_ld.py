@@ -581,7 +581,7 @@ def part_scale():
 
     data = Path(__file__).resolve().parent.parent / "data"
     lines = [f"# Scale: core-hours from the stored sweeps' task timings (one core each, this project's "
-             f"2-core machine)\n# ldpend {L.__version__}, {platform.machine()}\n"]
+             f"2-core machine)\n# ldpend {L.__version__}, {cpu()} (the machine of the today/stored column)\n"]
     hours, pairs = sweep.study_cost(data / "alpha1_fast_n100", data / "fig5_slice_n100")
     lines.append(f"fast mode: {len(pairs)} pairs of the Figure 5 slice (16 energies each), scaled to the full "
                  f"energy range by the alpha = 1 sweep's ratio at the same sigma: "
