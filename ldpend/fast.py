@@ -678,7 +678,7 @@ def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=No
 
     n = states.shape[0]
     rules = _rules(tol, p)
-    tol = heyoka_tolerance(tol)
+    heyoka_tol = heyoka_tolerance(tol)
     blocks = []
     for start in range(0, n, BATCH):
         lanes = min(BATCH, n - start)
@@ -690,10 +690,10 @@ def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=No
         workers = nb.get_num_threads()
     workers = max(1, min(int(workers), len(blocks)))
     if workers == 1:
-        results = [_batch(pend, b, tau, p, tol, max_steps, rules, m) for b, m in blocks]
+        results = [_batch(pend, b, tau, p, heyoka_tol, max_steps, rules, m) for b, m in blocks]
     else:
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            results = list(pool.map(lambda bm: _batch(pend, bm[0], tau, p, tol, max_steps, rules, bm[1]), blocks))
+            results = list(pool.map(lambda bm: _batch(pend, bm[0], tau, p, heyoka_tol, max_steps, rules, bm[1]), blocks))
     ld = np.concatenate([r[0] for r in results])[:n]
     yf = np.concatenate([r[1] for r in results], axis=1)[:, :n]
     status = np.concatenate([r[2] for r in results])[:n]
