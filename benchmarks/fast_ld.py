@@ -339,6 +339,16 @@ def five_states(pend, energy, theta1, p1):
     return np.concatenate([np.atleast_2d(c), nb_states[valid]])
 
 
+def warm_up(modes):
+    """One point's indicators in each of ``modes``, before anything is timed: numba compiles the
+    kernels, or loads them from its disk cache, outside the timings (after an edit of ldpend the
+    scale part, run without it, once counted the recompilation in its tasks' timings: today/stored
+    4.38 instead of 0.85, issue 3, session 12)."""
+    warm = L.DoublePendulum(1.0, 1.0)
+    for mode in modes:
+        L.chaos_indicators(warm, 20.0, np.array([0.12]), np.array([0.55]), mode=mode)
+
+
 def best_of(fn, repeat=3):
     return interleaved_best([fn], repeat)[0]
 
@@ -389,9 +399,7 @@ def part_cost():
     rtol = 1e-8
     lines = [header("Cost per point (five trajectories), one thread, rtol = atol = 1e-8")]
     rows = []
-    warm = L.DoublePendulum(1.0, 1.0)
-    integrate_ld(warm, five_states(warm, 20.0, 0.12, 0.55), mode="fast")
-    integrate_ld(warm, five_states(warm, 20.0, 0.12, 0.55), mode="paper")
+    warm_up(("fast", "paper"))
     for (alpha, sigma, energy), g in groups():
         pend = L.DoublePendulum(alpha, sigma)
         states = np.concatenate([five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)])
@@ -544,6 +552,7 @@ def todays_cost_factor(coarse):
     for alpha, sigma in SCALE_SAMPLE:
         lv = stored_levels[(stored_levels.alpha == alpha) & (stored_levels.sigma == sigma)].sort_values("seconds")
         levels.append(sweep.Level(alpha, sigma, float(lv.iloc[len(lv) // 2].energy)))
+    warm_up((settings.mode,))  # the workers then load the kernels from numba's disk cache
     with tempfile.TemporaryDirectory() as tmp:
         sweep.run_sweep(Path(tmp) / "s", levels, settings, progress=False, log=lambda m: None)
         now = sweep.read_levels(Path(tmp) / "s")
@@ -580,8 +589,8 @@ def part_scale():
     from ldpend import sweep
 
     data = Path(__file__).resolve().parent.parent / "data"
-    lines = [f"# Scale: core-hours from the stored sweeps' task timings (one core each, this project's "
-             f"2-core machine)\n# ldpend {L.__version__}, {cpu()} (the machine of the today/stored column)\n"]
+    lines = [header("Scale: core-hours from the stored sweeps' task timings (one core each); the today/stored "
+                    "column measured on the machine below")]
     hours, pairs = sweep.study_cost(data / "alpha1_fast_n100", data / "fig5_slice_n100")
     lines.append(f"fast mode: {len(pairs)} pairs of the Figure 5 slice (16 energies each), scaled to the full "
                  f"energy range by the alpha = 1 sweep's ratio at the same sigma: "
