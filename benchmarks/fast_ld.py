@@ -11,7 +11,9 @@ accuracy
     reference: the fast mode at tol 1e-15 with a finer
     quadrature (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).  How we know it
     converged: a second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node Jacobi) and
-    the paper's mode at rtol 1e-13 are printed beside it.
+    the paper's mode at rtol 1e-13 are printed beside it.  ``fast8_unscaled``: the fast mode at
+    1e-8 without its momentum scaling (``ldpend.fast.momentum_scaling(False)``, as before issue 3's
+    session 13).
 holdout
     The same on ``HOLDOUT``: regular orbits at eight other (alpha, sigma), none of them used to
     choose the quadrature's resolution (they showed, in session 10 of issue 3, that fixed panels of
@@ -24,6 +26,9 @@ cost
     mode: the issue's floor) and by ldpend's DOP853; and the fast mode without its quadrature
     (``dense_only``: the steps, the panels and the states at the quadrature nodes), which splits
     the fast mode's time into integration, dense output and quadrature.
+    The floors integrate the same variables as the fast mode (heyoka's: the momenta divided by each
+    lane's momentum scale, from the fast mode's own pilot, not timed).  ``fast_unscaled``: the
+    fast mode without its momentum scaling (before session 13), timed beside it.
     The fast mode is also timed at tol 5e-8 (``TOL11``: Taylor order 11, its default until
     session 11, when the tolerance 1e-8 moved to order 12; beside heyoka's floor at that
     tolerance) and 1e-10, and at 1e-8 with the kernel for any resolution (``fast_generic``:
@@ -151,18 +156,15 @@ def groups(points=POINTS):
     return df.groupby(["alpha", "sigma", "H0"], sort=False)
 
 
-def indicators(mode, rtol, quad=None, points=POINTS):
-    """chaos_indicators of every point, one (alpha, sigma, H0) group at a time, on one thread."""
+def indicators(mode, rtol, quad=None, points=POINTS, scaling=True):
+    """chaos_indicators of every point, one (alpha, sigma, H0) group at a time, on one thread
+    (``scaling=False``: the fast mode without its momentum scaling, ``fast.momentum_scaling``)."""
     frames = []
     for (alpha, sigma, energy), g in groups(points):
         pend = L.DoublePendulum(alpha, sigma)
         t0 = time.perf_counter()
-        if quad is None:
+        with fast.quadrature(**(quad or {})), fast.momentum_scaling(scaling):
             df = L.chaos_indicators(pend, energy, g.theta1.to_numpy(), g.p1.to_numpy(), mode=mode, rtol=rtol, atol=rtol)
-        else:
-            with fast.quadrature(**quad):
-                df = L.chaos_indicators(pend, energy, g.theta1.to_numpy(), g.p1.to_numpy(), mode=mode, rtol=rtol,
-                                        atol=rtol)
         df["seconds_per_point"] = (time.perf_counter() - t0) / len(g)
         df.insert(0, "H0", energy)
         df.insert(0, "sigma", sigma)
@@ -203,23 +205,27 @@ def part_accuracy():
     runs = {("paper", 1e-8): indicators("paper", 1e-8), ("fast", 1e-8): indicators("fast", 1e-8),
             ("fast", TOL11): indicators("fast", TOL11),  # Taylor order 11
             ("paper", 1e-10): indicators("paper", 1e-10), ("fast", 1e-10): indicators("fast", 1e-10)}
+    unscaled = indicators("fast", 1e-8, scaling=False)  # without the momentum scaling (before session 13)
     rows = []
     for i in range(len(POINTS)):
         r = {"point": f"s={POINTS[i][1]:g} H0={POINTS[i][2]:g} ({POINTS[i][3]}, {POINTS[i][4]})", "SALI": label[i],
              "LD_ref": ref.LD[i], "ref2": abs(ref2.LD[i] / ref.LD[i] - 1), "paper13": abs(paper13[i] / ref.LD[i] - 1)}
         for (mode, rtol), df in runs.items():
             r[_column(mode, rtol)] = abs(df.LD[i] / ref.LD[i] - 1)
+        r["fast8_unscaled"] = abs(unscaled.LD[i] / ref.LD[i] - 1)
         rows.append(r)
     t = pd.DataFrame(rows)
     pd.set_option("display.width", 250)
-    lines.append("## LD: relative difference from the reference\n")
+    lines.append("## LD: relative difference from the reference (fast8_unscaled: fast@1e-8 without the momentum "
+                 "scaling, ldpend.fast.momentum_scaling(False))\n")
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.2e}" if abs(x) < 100 else f"{x:.6f}") + "\n")
     reg = label == "regular"
     lines.append(f"\nregular orbits ({reg.sum()}): max LD error  ref2 {t.ref2[reg].max():.1e}, paper@1e-13 "
                  f"{t.paper13[reg].max():.1e}, paper@1e-8 {t.paper8[reg].max():.1e}, fast@1e-8 {t.fast8[reg].max():.1e}, "
                  f"fast@5e-8 {t['fast5e-8'][reg].max():.1e}, paper@1e-10 {t.paper10[reg].max():.1e}, "
-                 f"fast@1e-10 {t.fast10[reg].max():.1e}\n")
-    lines.append(f"regular orbits within 1e-8: fast@1e-8 {(t.fast8[reg] < 1e-8).sum()}/{reg.sum()}, fast@5e-8 "
+                 f"fast@1e-10 {t.fast10[reg].max():.1e}, fast@1e-8 unscaled {t.fast8_unscaled[reg].max():.1e}\n")
+    lines.append(f"regular orbits within 1e-8: fast@1e-8 {(t.fast8[reg] < 1e-8).sum()}/{reg.sum()}, fast@1e-8 unscaled "
+                 f"{(t.fast8_unscaled[reg] < 1e-8).sum()}/{reg.sum()}, fast@5e-8 "
                  f"{(t['fast5e-8'][reg] < 1e-8).sum()}/{reg.sum()}, fast@1e-10 {(t.fast10[reg] < 1e-8).sum()}/{reg.sum()}\n")
     lines.append("\n## Indicators of regular orbits: value / reference value (target: within a factor 2)\n")
     rows = []
@@ -253,14 +259,17 @@ def part_holdout():
     ref2 = indicators("fast", 1e-14, REF2, HOLDOUT)
     runs = {(mode, rtol): indicators(mode, rtol, points=HOLDOUT)
             for mode, rtol in (("paper", 1e-8), ("fast", 1e-8), ("fast", TOL11), ("fast", 1e-10))}
+    unscaled = indicators("fast", 1e-8, points=HOLDOUT, scaling=False)  # without the momentum scaling
     lines = [header("Holdout: LD and indicators of regular orbits at other (alpha, sigma) against the reference")]
-    lines.append(f"# reference and check as in fast_ld_accuracy.txt; split of base panels: fast.SPLIT = {fast.SPLIT}\n")
+    lines.append(f"# reference and check as in fast_ld_accuracy.txt; split of base panels: fast.SPLIT = {fast.SPLIT}; "
+                 f"fast8_unscaled: fast@1e-8 without the momentum scaling\n")
     rows = []
     for i, (alpha, sigma, energy, theta1, p1) in enumerate(HOLDOUT):
         r = {"point": f"a={alpha:g} s={sigma:g} H0={energy:g} ({theta1}, {p1})", "SALI": label[i],
              "LD_ref": ref.LD[i], "ref2": abs(ref2.LD[i] / ref.LD[i] - 1)}
         for (mode, rtol), df in runs.items():
             r[_column(mode, rtol)] = abs(df.LD[i] / ref.LD[i] - 1)
+        r["fast8_unscaled"] = abs(unscaled.LD[i] / ref.LD[i] - 1)
         for (mode, rtol), df in list(runs.items())[1:3]:
             r[f"worst_DRCS_{_column(mode, rtol)}"] = max(np.exp(abs(np.log(df[k][i] / ref[k][i]))) for k in INDICATORS)
         rows.append(r)
@@ -270,7 +279,8 @@ def part_holdout():
     reg = label == "regular"
     lines.append(f"\nregular orbits ({reg.sum()} of {len(HOLDOUT)}): max LD error ref2 {t.ref2[reg].max():.1e}, paper@1e-8 "
                  f"{t.paper8[reg].max():.1e}, fast@1e-8 {t.fast8[reg].max():.1e}, fast@5e-8 {t['fast5e-8'][reg].max():.1e}, "
-                 f"fast@1e-10 {t.fast10[reg].max():.1e}; within 1e-8: fast@1e-8 {(t.fast8[reg] < 1e-8).sum()}, "
+                 f"fast@1e-10 {t.fast10[reg].max():.1e}, fast@1e-8 unscaled {t.fast8_unscaled[reg].max():.1e}; within "
+                 f"1e-8: fast@1e-8 {(t.fast8[reg] < 1e-8).sum()}, fast@1e-8 unscaled {(t.fast8_unscaled[reg] < 1e-8).sum()}, "
                  f"fast@5e-8 {(t['fast5e-8'][reg] < 1e-8).sum()}, fast@1e-10 {(t.fast10[reg] < 1e-8).sum()}; worst "
                  f"indicator factor fast@1e-8 {t.worst_DRCS_fast8[reg].max():.3g}, fast@5e-8 "
                  f"{t['worst_DRCS_fast5e-8'][reg].max():.3g}\n")
@@ -297,8 +307,13 @@ def scipy_trajectory(pend, state, rtol=1e-8):
 
 def heyoka_floor(pend, states, tol):
     """The bare flow by heyoka, batch mode, same variables and tolerance as the fast mode at ``tol``
-    (heyoka's tolerance ``fast.heyoka_tolerance(tol)``)."""
+    (heyoka's tolerance ``fast.heyoka_tolerance(tol)``; the momenta divided by each lane's momentum
+    scale, found by the fast mode's own pilot, ``fast._pilot``, outside the timing)."""
+    from ldpend import _heyoka_step
+
     ta = fast._integrator(fast.heyoka_tolerance(tol))
+    compiled = _heyoka_step.compiled_functions(ta)
+    step_f = compiled[0] if compiled is not None else fast._python_step(ta)[1]
     n = states.shape[0]
     steps = 0
     t0 = time.perf_counter()
@@ -309,10 +324,17 @@ def heyoka_floor(pend, states, tol):
         block[lanes:] = states[start + lanes - 1]
         y0 = np.array([np.cos(block[:, 0]), np.sin(block[:, 0]), np.cos(block[:, 1]), np.sin(block[:, 1]),
                        block[:, 2], block[:, 3]])
+        pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH, [1.0] * fast.BATCH])
+        t1 = time.perf_counter()
+        _, scales = fast._pilot(step_f, y0, pars, ta.order, min(TAU, fast.PILOT_TIME), 10**6,
+                                fast._scaling["enabled"])
+        t0 += time.perf_counter() - t1  # not timed
         ta.pars[0] = pend.alpha
         ta.pars[1] = pend.beta
+        ta.pars[2] = scales
         ta.set_time(np.zeros(fast.BATCH))
         ta.state[:] = y0
+        ta.state[4:] /= scales
         ta.propagate_until(TAU)
         steps += sum(r[3] for r in ta.propagate_res[:lanes])
     return time.perf_counter() - t0, steps
@@ -404,16 +426,16 @@ def part_cost():
         pend = L.DoublePendulum(alpha, sigma)
         states = np.concatenate([five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)])
         npts = len(g)
-        def fast_variant(rtol_, dense_only=False, generic=False):
+        def fast_variant(rtol_, dense_only=False, generic=False, scaling=True):
             def run():
                 with without_quadrature() if dense_only else contextlib.nullcontext(), \
-                        generic_kernel() if generic else contextlib.nullcontext():
+                        generic_kernel() if generic else contextlib.nullcontext(), fast.momentum_scaling(scaling):
                     return _timed(integrate_ld, pend, states, "fast", rtol_)
             return run
 
-        (t_paper, _, st_paper, _), (t_fast, _, st_fast, _), (t_hy, steps_hy) = interleaved_best([
-            lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
-            lambda: heyoka_floor(pend, states, rtol)])
+        (t_paper, _, st_paper, _), (t_fast, _, st_fast, _), (t_hy, steps_hy), (t_unscaled, _, st_unscaled, _) = \
+            interleaved_best([lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
+                              lambda: heyoka_floor(pend, states, rtol), fast_variant(rtol, scaling=False)])
         (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop), (t_generic, *_) = interleaved_best([
             fast_variant(1e-10), fast_variant(rtol, dense_only=True), lambda: dop853_floor(pend, states, rtol),
             fast_variant(rtol, generic=True)])
@@ -426,11 +448,12 @@ def part_cost():
             "scipy_ms": 1e3 * t_sp * per, "paper_ms": 1e3 * t_paper / npts, "fast_ms": 1e3 * t_fast / npts,
             "fast_5e-8_ms": 1e3 * t_fast11 / npts, "floor_heyoka_5e-8_ms": 1e3 * t_hy11 / npts,
             "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
-            "fast_generic_ms": 1e3 * t_generic / npts,
+            "fast_generic_ms": 1e3 * t_generic / npts, "fast_unscaled_ms": 1e3 * t_unscaled / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
             "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
             "nfev_scipy": nfev_sp, "nfev_paper": st_paper[:, 1].mean(), "steps_fast": st_fast[:, 1].mean(),
             "steps_floor": steps_hy / states.shape[0], "nfev_dop853_floor": nfev_dop / states.shape[0],
+            "steps_unscaled": st_unscaled[:, 1].mean(),
         })
     t = pd.DataFrame(rows)
     pd.set_option("display.width", 250)
@@ -438,7 +461,7 @@ def part_cost():
                  "trajectories per point)\n")
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
     tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms", "fast_5e-8_ms",
-             "floor_heyoka_5e-8_ms", "fast_1e-10_ms", "fast_generic_ms"]].mul(t.points, axis=0).sum()
+             "floor_heyoka_5e-8_ms", "fast_1e-10_ms", "fast_generic_ms", "fast_unscaled_ms"]].mul(t.points, axis=0).sum()
     n = t.points.sum()
     lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
                  f"per point, the panels and the states at the quadrature nodes (on the steps' Taylor polynomials) "
@@ -465,6 +488,10 @@ def part_cost():
                  f"{tot.paper_ms / tot['fast_5e-8_ms']:.2f}x, fast/heyoka floor at 5e-8 "
                  f"{tot['fast_5e-8_ms'] / tot['floor_heyoka_5e-8_ms']:.2f}x; at tol 1e-10 (order {fast.taylor_order(1e-10)}) "
                  f"{tot['fast_1e-10_ms'] / n:.4g} ms/point ({tot['fast_1e-10_ms'] / tot.fast_ms:.2f}x)\n")
+    steps = (t.steps_fast * t.points).sum() / (t.steps_unscaled * t.points).sum()
+    lines.append(f"the momentum scaling (ldpend.fast._momentum_scale; fast_unscaled: without it, as before session 13): "
+                 f"fast/fast_unscaled {tot.fast_ms / tot.fast_unscaled_ms:.3f}x, Taylor steps {steps:.3f}x; paper/"
+                 f"fast_unscaled {tot.paper_ms / tot.fast_unscaled_ms:.2f}x\n")
     write("cost", lines)
 
 

@@ -125,9 +125,10 @@ def _self_check(ta, functions):
     state[2], state[3] = np.cos(-angles), np.sin(-angles)
     state[4] = np.linspace(-1.0, 2.0, b)
     state[5] = np.linspace(0.5, -0.7, b)
-    pars = np.empty((2, b))
+    pars = np.empty((ta.pars.shape[0], b))
     pars[0] = 0.8
     pars[1] = 2.5
+    pars[2:] = 2.0  # the fast mode's momentum scale, if it has one
     saved = (np.array(ta.state), np.array(ta.pars), np.array(ta.time))
     try:
         ta.pars[:] = pars
@@ -227,7 +228,8 @@ def _step(step_f, state, pars, thi, tlo, last_h, tc, h, limit, ok):
 
 
 @nb.njit(cache=True, nogil=True)
-def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps, status, steps):
+def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps, status, steps, peak=None,
+                    peak_from=0):
     """heyoka's batch ``propagate_until(t_end)`` (no events, no callback, no step-size cap) in numba.
 
     ``t_end`` (lanes): each lane's final time.  ``state`` (dim, lanes), ``thi``, ``tlo``, ``last_h``
@@ -235,7 +237,9 @@ def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps,
     Taylor coefficients of the last step are left in ``tc``); ``steps`` is incremented by each
     lane's nonzero steps; ``status`` is set to :data:`STEP_LIMIT` or :data:`NOT_FINITE` for lanes
     that fail (a lane whose status is not :data:`OK` on entry takes no steps).  ``max_steps``
-    bounds the batch steps of this call.
+    bounds the batch steps of this call.  ``peak`` (lanes, optional): raised to the largest
+    ``|state[v, i]|``, ``v >= peak_from``, of the state on entry and at each step's end (the fast
+    mode's pilot: the largest momenta, ``ldpend.fast._pilot``).
     """
     lanes = thi.size
     h = np.empty(2 * lanes)
@@ -244,6 +248,9 @@ def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps,
     ok = status == OK
     for i in range(lanes):
         rem_hi[i] = _dadd(t_end[i], 0.0, -thi[i], -tlo[i])[0]
+        if peak is not None:
+            for v in range(peak_from, state.shape[0]):
+                peak[i] = max(peak[i], abs(state[v, i]))
     it = 0
     while True:
         for i in range(lanes):
@@ -253,6 +260,9 @@ def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps,
         for i in range(lanes):
             if ok[i]:
                 steps[i] += h[i] != 0.0
+                if peak is not None:
+                    for v in range(peak_from, state.shape[0]):
+                        peak[i] = max(peak[i], abs(state[v, i]))
             if h[i] == rem_hi[i] or not ok[i]:
                 rem_hi[i] = 0.0
                 done += 1

@@ -10,7 +10,11 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    :math:`(\cos\theta_1, \sin\theta_1, \cos\theta_2, \sin\theta_2, p_1, p_2)`, so the tolerance
    does not loosen as the angles wind (the same right-hand side as
    :func:`ldpend.model.rhs_kernel`, with :math:`\Delta\theta` from the angle-difference formulas).
-   The step control sees only the flow, never the LD.
+   The step control sees only the flow, never the LD.  The momenta are integrated divided by a
+   power of two per trajectory, the largest not above their peak on ``[0, 10]``
+   (:func:`_momentum_scale`), so that heyoka's error control, relative above a state norm of 1,
+   does not loosen on :math:`\cos\theta_i, \sin\theta_i` where the momenta are large
+   (:func:`momentum_scaling` turns it off).
 2. **The integrand is sampled exactly**: the time axis is cut into base panels of ``panel_steps``
    mean Taylor steps (estimated on ``[0, 10]``), and a base panel where the steps are shorter
    (the orbit's fast phases) is cut into equal sub-panels that hold at most :data:`SPLIT` times
@@ -60,8 +64,8 @@ from . import _quadrature as _q
 from .integrate import MAX_STEPS, NOT_FINITE, SUCCESS
 from .model import _energy_batch
 
-__all__ = ["integrate_ld_fast", "quadrature", "resolution", "taylor_order", "heyoka_tolerance", "reference_ld",
-           "convergence_table", "BATCH", "N_NODES", "N_JACOBI", "PANEL_STEPS", "RESOLUTION"]
+__all__ = ["integrate_ld_fast", "quadrature", "momentum_scaling", "resolution", "taylor_order", "heyoka_tolerance",
+           "reference_ld", "convergence_table", "BATCH", "N_NODES", "N_JACOBI", "PANEL_STEPS", "RESOLUTION"]
 
 #: Trajectories per heyoka batch integrator (SIMD lanes; 4 doubles fill an AVX2 register).
 BATCH = 4
@@ -83,6 +87,7 @@ PANEL_STEPS = 4.0
 #: the default: 4 steps meet the rule there too, and cost 5 % less.)
 RESOLUTION = ((11, 5.0, 6, 8), (12, PANEL_STEPS, N_NODES, N_JACOBI), (13, 3.0, 6, 8), (10**9, 2.0, 8, 8))
 _override = {}  # set by quadrature()
+_scaling = {"enabled": True}  # set by momentum_scaling()
 #: Panel counts are rounded up to a multiple of this (see :func:`_batch`).
 PANEL_QUANTUM = 64
 #: Time span of the pilot integration that sets the panel width.
@@ -110,6 +115,23 @@ def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
     finally:
         _override.clear()
         _override.update(old)
+
+
+@contextlib.contextmanager
+def momentum_scaling(enabled):
+    """Temporarily turn the momentum scaling (:func:`_momentum_scale`) on or off (it is on by
+    default); off, every lane integrates the momenta themselves (``P = 1``), as the fast mode did
+    until issue 3's session 13 (for the benchmark's comparison of the two).
+
+    >>> with momentum_scaling(False):
+    ...     ld = lagrangian_descriptor(pend, states, mode="fast")
+    """
+    old = _scaling["enabled"]
+    _scaling["enabled"] = bool(enabled)
+    try:
+        yield
+    finally:
+        _scaling["enabled"] = old
 
 
 def resolution(tol):
@@ -142,16 +164,19 @@ _local = threading.local()  # one integrator per (thread, tolerance); freed with
 
 
 def _system(hy):
-    c1, s1, c2, s2, p1, p2 = hy.make_vars("c1", "s1", "c2", "s2", "p1", "p2")
-    alpha, beta = hy.par[0], hy.par[1]
+    """The flow in heyoka's variables ``(cos θ1, sin θ1, cos θ2, sin θ2, q1, q2)``, ``q = p / P``:
+    parameters ``(alpha, beta, P)``, ``P`` the lane's momentum scale (:func:`_momentum_scale`)."""
+    c1, s1, c2, s2, q1, q2 = hy.make_vars("c1", "s1", "c2", "s2", "p1", "p2")
+    alpha, beta, scale = hy.par[0], hy.par[1], hy.par[2]
     x = c1 * c2 + s1 * s2  # cos(theta1 - theta2)
     s = s1 * c2 - c1 * s2  # sin(theta1 - theta2)
     ax = alpha * x
     det = beta - ax * ax
-    u = (p1 - ax * p2) / det
-    v = (beta * p2 - ax * p1) / det
+    u = scale * (q1 - ax * q2) / det  # dtheta1/dt
+    v = scale * (beta * q2 - ax * q1) / det  # dtheta2/dt
     k = alpha * s * u * v
-    return [(c1, -s1 * u), (s1, c1 * u), (c2, -s2 * v), (s2, c2 * v), (p1, -k - beta / alpha * s1), (p2, k - s2)]
+    return [(c1, -s1 * u), (s1, c1 * u), (c2, -s2 * v), (s2, c2 * v), (q1, (-k - beta / alpha * s1) / scale),
+            (q2, (k - s2) / scale)]
 
 
 def _integrator(tol):
@@ -166,7 +191,8 @@ def _integrator(tol):
             raise ImportError("mode='fast' needs heyoka (pip install heyoka)") from exc
         init = np.zeros((6, BATCH))
         init[0] = init[2] = 1.0
-        ta = hy.taylor_adaptive_batch(_system(hy), init, pars=np.ones((2, BATCH)) * [[1.0], [2.0]], tol=tol)
+        ta = hy.taylor_adaptive_batch(_system(hy), init, pars=np.ones((3, BATCH)) * [[1.0], [2.0], [1.0]],
+                                     tol=tol)
         cache[tol] = ta
     return ta
 
@@ -385,19 +411,62 @@ def _queue_new(lanes, n_nodes, n_jacobi, n_active):
 
 
 @nb.njit(cache=True, nogil=True)
+def _momentum_scale(peak):
+    """A lane's momentum scale ``P``: the largest power of two not above ``max(1, peak)`` (1 for a
+    ``peak`` that is not finite), ``peak`` the largest ``|p1|``, ``|p2|`` of its pilot.
+
+    heyoka's error control is absolute below a state norm (the largest ``|y_k|``) of 1 and
+    relative above it; with ``|p|`` in the hundreds the relative control loosens the absolute
+    accuracy of ``cos θ``, ``sin θ`` (which stay within 1) by as much: the one regular orbit of
+    ``benchmarks/fast_ld.py``'s HOLDOUT whose LD missed 1e-8 at rtol 1e-8 (2.1e-8; α = σ = 16,
+    |p1| up to 163) comes within 2e-9 when the momenta are integrated as ``q = p / P``.  A scale
+    above the momenta loosens the control of ``p`` itself (``P`` times ``tol`` on ``p``) and costs
+    accuracy on orbits with small momenta, hence a power of two *below* the peak (exact in binary:
+    ``p = P q`` adds no rounding).  Issue 3, session 13.
+    """
+    if not (peak >= 1.0 and math.isfinite(peak)):
+        return 1.0
+    return math.ldexp(1.0, math.frexp(peak)[1] - 1)
+
+
+@nb.njit(cache=True, nogil=True)
+def _pilot(step_f, y0, pars, order, t_pilot, max_steps, scale_momenta):
+    """The pilot: every lane from ``y0`` (momenta unscaled, ``P = 1``) on ``[0, t_pilot]`` by heyoka's
+    step at ``step_f``.  Returns ``(steps, scales)``: each lane's Taylor steps (they set its panels,
+    :func:`_panel_grid`) and its momentum scale (:func:`_momentum_scale` of its largest ``|p1|``,
+    ``|p2|`` at the pilot's step ends; 1 for every lane if not ``scale_momenta``)."""
+    dim, lanes = y0.shape
+    state = y0.copy()
+    unscaled = pars.copy()
+    unscaled[2, :] = 1.0
+    status = np.zeros(lanes, dtype=np.int64)
+    steps = np.zeros(lanes, dtype=np.int64)
+    peak = np.zeros(lanes)
+    _hs.propagate_until(step_f, np.full(lanes, t_pilot), state, unscaled, np.zeros(lanes), np.zeros(lanes),
+                        np.zeros(lanes), np.zeros((dim, order + 1, lanes)), max_steps, status, steps, peak, 4)
+    scales = np.ones(lanes)
+    if scale_momenta:
+        for i in range(lanes):
+            scales[i] = _momentum_scale(peak[i])
+    return steps, scales
+
+
+@nb.njit(cache=True, nogil=True)
 def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
-               tx, tw, p, alpha, beta, kappa, with_quadrature, n_active):
+               tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta):
     """:func:`_run_batch_with` the quadrature of any resolution (:func:`_panels`)."""
     return _run_batch_with(_panels, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
-                           max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active)
+                           max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active,
+                           scale_momenta)
 
 
 @nb.njit(cache=True, nogil=True)
 def _run_batch_6_8(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
-                   tx, tw, p, alpha, beta, kappa, with_quadrature, n_active):
+                   tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta):
     """:func:`_run_batch_with` the quadrature for 6 nodes and 8-node Jacobi rules (:func:`_panels_6_8`)."""
     return _run_batch_with(_panels_6_8, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
-                           max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active)
+                           max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active,
+                           scale_momenta)
 
 
 def _kernel_for(n_nodes, n_jacobi):
@@ -408,11 +477,15 @@ def _kernel_for(n_nodes, n_jacobi):
 
 @nb.njit(cache=True, inline="always", nogil=True)
 def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps,
-                    xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active):
-    """The LD, final state, status and step count of each lane of one batch, by heyoka's step at
-    address ``step_f`` (:mod:`ldpend._heyoka_step`).
+                    xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta):
+    """The LD, final state, status, step count and momentum scale of each lane of one batch, by
+    heyoka's step at address ``step_f`` (:mod:`ldpend._heyoka_step`).
 
-    The pilot (``t_pilot``) sets each lane's base panels (:func:`_panel_grid`).  Then one step of
+    ``y0`` (6, lanes): the initial states in the variables ``(cos θ1, sin θ1, cos θ2, sin θ2, p1,
+    p2)``; ``pars`` (3, lanes): ``alpha``, ``beta`` and a third row the kernel sets: the pilot
+    (``t_pilot``, :func:`_pilot`) sets each lane's base panels (:func:`_panel_grid`) and its momentum
+    scale ``P`` (:func:`_momentum_scale`; 1 if not ``scale_momenta``), and the lane is integrated in
+    ``q = p / P`` (its node states and final state multiplied back).  Then one step of
     all lanes at a time: each lane's step is recorded in a ring of the last steps (Taylor
     coefficients, start and end times); every base panel it completes is cut into ``m = ceil(steps /
     split_steps)`` equal sub-panels (``steps``: the lane's Taylor steps inside the base panel,
@@ -431,20 +504,18 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
     the first ``n_active`` lanes get panels and a quadrature (the others pad the batch: their LD
     stays 0)."""
     dim, lanes = y0.shape
+    pilot, scales = _pilot(step_f, y0, pars, order, t_pilot, max_steps, scale_momenta)
+    n_panels, widths = _panel_grid(pilot, tau, t_pilot, panel_steps, quantum)
     state = y0.copy()
+    pars = pars.copy()
+    for i in range(lanes):
+        pars[2, i] = scales[i]
+        state[4, i] /= scales[i]  # exact: a power of two
+        state[5, i] /= scales[i]
     thi = np.zeros(lanes)
     tlo = np.zeros(lanes)
     last_h = np.zeros(lanes)
-    tc = np.zeros((dim, order + 1, lanes))
     status = np.zeros(lanes, dtype=np.int64)
-    pilot = np.zeros(lanes, dtype=np.int64)
-    _hs.propagate_until(step_f, np.full(lanes, t_pilot), state, pars, thi, tlo, last_h, tc, max_steps, status, pilot)
-    n_panels, widths = _panel_grid(pilot, tau, t_pilot, panel_steps, quantum)
-    status[:] = _hs.OK
-    state[:] = y0
-    thi[:] = 0.0
-    tlo[:] = 0.0
-    last_h[:] = 0.0
     steps = np.zeros(lanes, dtype=np.int64)
     final = np.full((dim, lanes), np.nan)
     k, nu, pslot, fin, ld, last, qst, qhalf, qn, work = _queue_new(lanes, xn.size, tx.shape[1], n_active)
@@ -484,7 +555,7 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
                     last[i] = True
                     reached[i] = True
                     for v in range(dim):
-                        final[v, i] = state[v, i]
+                        final[v, i] = state[v, i] * (scales[i] if v >= 4 else 1.0)
                 else:
                     rem[i] = _hs._dadd(tau, 0.0, -thi[i], -tlo[i])[0]
             done += reached[i] or not ok[i]
@@ -549,8 +620,8 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
                         qst[row, 1, j] = x1
                         qst[row, 2, j] = x2
                         qst[row, 3, j] = x3
-                        qst[row, 4, j] = x4
-                        qst[row, 5, j] = x5
+                        qst[row, 4, j] = x4 * scales[j]
+                        qst[row, 5, j] = x5 * scales[j]
                     qhalf[c, j] = half
                     qn[j] = c + 1
                 k[j] = kk + 1
@@ -568,7 +639,7 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
             status[i] = _hs.STEP_LIMIT
     if with_quadrature:
         panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
-    return ld, final, status, steps
+    return ld, final, status, steps, scales
 
 
 #: ldpend._heyoka_step's lane status codes as ldpend.integrate's.
@@ -595,14 +666,14 @@ def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
     y0[3] = np.sin(block[:, 1])
     y0[4] = block[:, 2]
     y0[5] = block[:, 3]
-    pars = np.empty((2, BATCH))
+    pars = np.ones((3, BATCH))  # alpha, beta and the momentum scale the kernel sets
     pars[0] = pend.alpha
     pars[1] = pend.beta
     compiled = _hs.compiled_functions(ta)
     # heyoka's compiled step driven by numba (ldpend._heyoka_step); if it cannot be loaded, heyoka's
     # own ta.step behind the same C signature (slow: Python at every step; the same results)
     step_f = compiled[0] if compiled is not None else _python_step(ta)[1]
-    ld, final, lane_status, steps = _kernel_run(step_f, ta.order, y0, pars, pend, tau, p, max_steps, rules,
+    ld, final, lane_status, steps, _ = _kernel_run(step_f, ta.order, y0, pars, pend, tau, p, max_steps, rules,
                                                 not _SKIP_QUADRATURE, n_active)
     return ld, final, _HS_STATUS[lane_status], steps
 
@@ -617,16 +688,17 @@ def _rules(tol, p):
 
 def _kernel_run(step_f, order, y0, pars, pend, tau, p, max_steps, rules, with_quadrature=True, n_active=BATCH,
                 kernel=None):
-    """``(ld, final, status, steps)`` of one batch by the kernel for the resolution of ``rules``
+    """``(ld, final, status, steps, scales)`` of one batch by the kernel for the resolution of ``rules``
     (:func:`_rules`; the kernel :func:`_kernel_for` picks, or ``kernel``), with heyoka's compiled step
     at ``step_f`` of Taylor order ``order``; the rest of the kernel's arguments are this module's
-    constants (:data:`PILOT_TIME`, :data:`PANEL_QUANTUM`, :data:`SPLIT`, :data:`KAPPA`).  The status
-    codes are :mod:`ldpend._heyoka_step`'s."""
+    constants (:data:`PILOT_TIME`, :data:`PANEL_QUANTUM`, :data:`SPLIT`, :data:`KAPPA`) and the
+    momentum scaling's switch (:func:`momentum_scaling`).  The status codes are
+    :mod:`ldpend._heyoka_step`'s; ``scales``: each lane's momentum scale."""
     xn, wn, hinv, tx, tw, panel_steps = rules
     kernel = kernel or _kernel_for(xn.size, tx.shape[1])
     return kernel(step_f, y0, pars, order, float(tau), min(tau, PILOT_TIME), panel_steps, PANEL_QUANTUM,
                   SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
-                  with_quadrature, n_active)
+                  with_quadrature, n_active, _scaling["enabled"])
 
 
 _STEP_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
@@ -650,7 +722,8 @@ def _python_step(ta):
         return np.ctypeslib.as_array((ctypes.c_double * math.prod(shape)).from_address(address)).reshape(shape)
 
     def step(state_p, pars_p, time_p, h_p, tc_p):
-        state, pars, h, tc = view(state_p, dim, b), view(pars_p, 2, b), view(h_p, b), view(tc_p, dim, order + 1, b)
+        state, pars = view(state_p, dim, b), view(pars_p, ta.pars.shape[0], b)
+        h, tc = view(h_p, b), view(tc_p, dim, order + 1, b)
         ta.state[:] = state
         ta.pars[:] = pars
         ta.step(max_delta_t=h.copy(), write_tc=True)

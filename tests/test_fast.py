@@ -303,6 +303,24 @@ def test_panels_follow_the_step_size():
     assert abs(coarse / ref - 1) > 1e-7
 
 
+def test_large_momenta_are_integrated_scaled():
+    """The regular orbit of benchmarks/fast_ld.py's HOLDOUT with the largest error at tol 1e-8 until
+    issue 3's session 13 (alpha = sigma = 16, |p1| up to 163): integrated in the momenta
+    themselves (heyoka's error control relative, so loose on cos, sin), the LD misses the converged
+    one by 2.1e-8; in q = p / P (fast._momentum_scale: P = 128 here) it is within 1e-8 (measured
+    3.3e-10 at tol 1e-8, 2.3e-9 at 2e-9).  The converged reference does not depend on the scaling
+    (measured 4e-15)."""
+    pend, s = _state(16.0, 16.0, -109.2, 0.1494, -1.7245)
+    ref = fast.reference_ld(pend, s)[0]
+    with fast.momentum_scaling(False):
+        assert fast.reference_ld(pend, s)[0] == pytest.approx(ref, rel=1e-12)
+        unscaled = L.lagrangian_descriptor(pend, s, mode="fast")[0]
+    assert abs(unscaled / ref - 1) > 1e-8
+    for tol in (1e-8, 2e-9):
+        ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
+        assert abs(ld / ref - 1) < 5e-9
+
+
 def test_paper_mode_at_tight_tolerance_agrees_with_the_reference(references):
     pend, s, ref = references[0]
     ld = L.lagrangian_descriptor(pend, s, mode="paper", rtol=1e-13, atol=1e-13)[0]

@@ -1,5 +1,7 @@
 """ldpend._heyoka_step: heyoka's compiled step driven from numba gives heyoka's own results, bit for bit."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -34,29 +36,67 @@ def _kernel(pend, y0, tau=50.0, max_steps=10**6, with_quadrature=True, kernel=No
     """The fast mode's kernel for the default resolution at tol 1e-8 (``fast._kernel_for``; or
     ``kernel``) on one batch, called as the fast mode calls it (``fast._kernel_run``)."""
     ta = _integrator()
-    pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH])
+    pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH, [1.0] * fast.BATCH])
     return fast._kernel_run(hs.compiled_functions(ta)[0], ta.order, y0, pars, pend, tau, 0.5, max_steps,
                             fast._rules(1e-8, 0.5), with_quadrature, fast.BATCH, kernel)
+
+
+def _pilot_peak(pend, y0):
+    """Each lane's largest |p1|, |p2| at the start and at the step ends of heyoka's own steps on
+    [0, fast.PILOT_TIME] (momenta unscaled), as the kernel's pilot should find them."""
+    ta = _integrator()
+    ta.pars[0], ta.pars[1], ta.pars[2] = pend.alpha, pend.beta, 1.0
+    ta.set_time(np.zeros(fast.BATCH))
+    ta.state[:] = y0
+    peak = np.abs(y0[4:]).max(axis=0)
+    while True:
+        left = fast.PILOT_TIME - np.array(ta.time)
+        if np.all(left <= 0.0):
+            return peak
+        ta.step(max_delta_t=np.maximum(left, 0.0))
+        peak = np.maximum(peak, np.abs(np.array(ta.state)[4:]).max(axis=0))
 
 
 @pytest.mark.parametrize("sigma,energy,seed", [(1.0, 20.0, 1), (8.0, -9.0, 2), (8.0, 100.0, 3)])
 def test_the_fast_kernel_takes_heyokas_steps(sigma, energy, seed):
     """The fast mode's kernel (heyoka's compiled step driven by numba, the panels walked as it goes)
-    against heyoka's own propagate_until(tau): the same final state bit for bit and the same number
-    of steps, whatever the quadrature does."""
+    against heyoka's own propagate_until(tau) in the same variables (the momenta divided by the
+    lane's scale, which the kernel's pilot chose): the same final state bit for bit and the same
+    number of steps, whatever the quadrature does; with the scaling off, every scale is 1."""
     pend = L.DoublePendulum(1.0, sigma)
     y0 = _batch_state(pend, energy, seed)
-    ta = _integrator()
-    ta.pars[0], ta.pars[1] = pend.alpha, pend.beta
-    ta.set_time(np.zeros(fast.BATCH))
-    ta.state[:] = y0
-    ta.propagate_until(200.0)
-    want_steps = [r[3] for r in ta.propagate_res]
-    for with_quadrature in (True, False):
-        ld, final, status, steps = _kernel(pend, y0, 200.0, with_quadrature=with_quadrature)
-        np.testing.assert_array_equal(final, np.array(ta.state))
-        assert list(steps) == want_steps and list(status) == [hs.OK] * fast.BATCH
-        assert np.all(ld > 0) if with_quadrature else np.all(ld == 0)
+    for scaled in (True, False):
+        with fast.momentum_scaling(scaled):
+            runs = [_kernel(pend, y0, 200.0, with_quadrature=q) for q in (True, False)]
+        scales = runs[0][4]
+        np.testing.assert_array_equal(runs[1][4], scales)
+        want_scales = [fast._momentum_scale(x) for x in _pilot_peak(pend, y0)] if scaled else [1.0] * fast.BATCH
+        assert list(scales) == want_scales
+        ta = _integrator()
+        ta.pars[0], ta.pars[1], ta.pars[2] = pend.alpha, pend.beta, scales
+        ta.set_time(np.zeros(fast.BATCH))
+        ta.state[:] = y0
+        ta.state[4:] /= scales
+        ta.propagate_until(200.0)
+        want = np.array(ta.state)
+        want[4:] *= scales
+        want_steps = [r[3] for r in ta.propagate_res]
+        for with_quadrature, (ld, final, status, steps, _) in zip((True, False), runs):
+            np.testing.assert_array_equal(final, want)
+            assert list(steps) == want_steps and list(status) == [hs.OK] * fast.BATCH
+            assert np.all(ld > 0) if with_quadrature else np.all(ld == 0)
+    if energy == 100.0:  # momenta beyond 2: the scaling is exercised
+        assert max(fast._momentum_scale(x) for x in _pilot_peak(pend, y0)) > 1.0
+
+
+def test_the_momentum_scale_is_the_power_of_two_below_the_peak():
+    got = [fast._momentum_scale(x) for x in (0.0, 0.5, 1.0, 1.5, 2.0, 3.999, 4.0, 163.0, 1022.6, 1024.0)]
+    assert got == [1.0, 1.0, 1.0, 1.0, 2.0, 2.0, 4.0, 128.0, 512.0, 1024.0]
+    assert [fast._momentum_scale(x) for x in (np.nan, np.inf, -3.0)] == [1.0, 1.0, 1.0]
+    rng = np.random.default_rng(0)
+    for x in 10.0 ** rng.uniform(0.0, 6.0, 200):
+        p = fast._momentum_scale(x)
+        assert p <= x < 2 * p and math.frexp(p)[0] == 0.5
 
 
 @pytest.mark.parametrize("sigma,energy,seed", [(1.0, 20.0, 4), (8.0, -9.0, 5), (2.0, 3.0, 6)])
@@ -98,10 +138,10 @@ def test_a_failing_lane_stops_alone():
     lanes are those of a clean run, LD included (heyoka's loop would stop the whole batch)."""
     pend = L.DoublePendulum(1.0, 1.0)
     y0 = _batch_state(pend, 5.0, 4)
-    ld_clean, clean, st_clean, _ = _kernel(pend, y0)
+    ld_clean, clean, st_clean, _, _ = _kernel(pend, y0)
     bad = y0.copy()
     bad[4, 2] = np.nan
-    ld, out, st, _ = _kernel(pend, bad)
+    ld, out, st, _, _ = _kernel(pend, bad)
     assert list(st_clean) == [hs.OK] * 4
     assert list(st) == [hs.OK, hs.OK, hs.NOT_FINITE, hs.OK]
     assert np.all(np.isnan(out[:, 2]))
@@ -111,7 +151,7 @@ def test_a_failing_lane_stops_alone():
 
 def test_step_limit_is_flagged():
     pend = L.DoublePendulum(1.0, 1.0)
-    _, final, status, steps = _kernel(pend, _batch_state(pend, 20.0, 5), max_steps=20)
+    _, final, status, steps, _ = _kernel(pend, _batch_state(pend, 20.0, 5), max_steps=20)
     assert list(status) == [hs.STEP_LIMIT] * 4 and list(steps) == [20] * 4
     assert np.all(np.isnan(final))
 
