@@ -13,7 +13,8 @@ accuracy
     converged: a second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node Jacobi) and
     the paper's mode at rtol 1e-13 are printed beside it.  ``fast8_unscaled``: the fast mode at
     1e-8 without its momentum scaling (``ldpend.fast.momentum_scaling(False)``, as before issue 3's
-    session 13).
+    session 13); ``fast8_own_pilots``: every neighbour on its own pilot instead of its centre's
+    (``pilot_of``, likewise).
 holdout
     The same on ``HOLDOUT``: regular orbits at eight other (alpha, sigma), none of them used to
     choose the quadrature's resolution (they showed, in session 10 of issue 3, that fixed panels of
@@ -206,6 +207,11 @@ def part_accuracy():
             ("fast", TOL11): indicators("fast", TOL11),  # Taylor order 11
             ("paper", 1e-10): indicators("paper", 1e-10), ("fast", 1e-10): indicators("fast", 1e-10)}
     unscaled = indicators("fast", 1e-8, scaling=False)  # without the momentum scaling (before session 13)
+    fast._SHARED_PILOTS = False  # every neighbour on its own pilot (before session 13)
+    try:
+        own = indicators("fast", 1e-8)
+    finally:
+        fast._SHARED_PILOTS = True
     rows = []
     for i in range(len(POINTS)):
         r = {"point": f"s={POINTS[i][1]:g} H0={POINTS[i][2]:g} ({POINTS[i][3]}, {POINTS[i][4]})", "SALI": label[i],
@@ -243,6 +249,11 @@ def part_accuracy():
     for mode in ("paper8", "fast8", "fast5e-8", "ref2"):
         worst = {k: np.exp(np.abs(np.log(q[f"{k}_{mode}"]))).max() for k in INDICATORS}
         lines.append(f"worst factor from the reference, {mode}: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()) + "\n")
+    for name, df in (("fast8_unscaled", unscaled), ("fast8_own_pilots", own)):
+        worst = {k: np.exp(np.abs(np.log(df[k][reg] / ref[k][reg]))).max() for k in INDICATORS}
+        changed = {k: int((df[k][reg] != runs[("fast", 1e-8)][k][reg]).sum()) for k in INDICATORS}
+        lines.append(f"worst factor from the reference, {name}: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items())
+                     + f" (regular orbits whose value differs from fast8: {changed})\n")
     lines.append("\n## Chaotic orbits: LD relative difference (only the classification is meaningful)\n")
     ch = ~reg
     lines.append(f"fast@1e-8 median {np.median(t.fast8[ch]):.1e}, paper@1e-8 median {np.median(t.paper8[ch]):.1e}, "
@@ -424,13 +435,17 @@ def part_cost():
     warm_up(("fast", "paper"))
     for (alpha, sigma, energy), g in groups():
         pend = L.DoublePendulum(alpha, sigma)
-        states = np.concatenate([five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)])
+        parts = [five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)]
+        states = np.concatenate(parts)
+        # the fast mode as chaos_indicators runs it: each neighbour on its centre's pilot
+        first = np.cumsum([0] + [len(x) for x in parts[:-1]])
+        pilot_of = np.concatenate([np.full(len(x), f) for x, f in zip(parts, first)])
         npts = len(g)
         def fast_variant(rtol_, dense_only=False, generic=False, scaling=True):
             def run():
                 with without_quadrature() if dense_only else contextlib.nullcontext(), \
                         generic_kernel() if generic else contextlib.nullcontext(), fast.momentum_scaling(scaling):
-                    return _timed(integrate_ld, pend, states, "fast", rtol_)
+                    return _timed(integrate_ld, pend, states, "fast", rtol_, pilot_of)
             return run
 
         (t_paper, _, st_paper, _), (t_fast, _, st_fast, _), (t_hy, steps_hy), (t_unscaled, _, st_unscaled, _) = \
@@ -649,9 +664,9 @@ def part_scale():
     write("scale", lines)
 
 
-def _timed(fn, pend, states, mode, rtol):
+def _timed(fn, pend, states, mode, rtol, pilot_of=None):
     t0 = time.perf_counter()
-    ld, final, stats, drift = fn(pend, states, mode=mode, rtol=rtol, atol=rtol)
+    ld, final, stats, drift = fn(pend, states, mode=mode, rtol=rtol, atol=rtol, pilot_of=pilot_of)
     return time.perf_counter() - t0, ld, stats, drift
 
 

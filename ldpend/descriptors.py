@@ -87,8 +87,13 @@ def _check_common(pend, tau, p, rtol, atol, mode):
 
 
 def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="paper", angles="wrapped",
-                 max_steps=1_000_000):
+                 max_steps=1_000_000, pilot_of=None):
     """Integrate the LD of each state and return everything the callers need.
+
+    ``pilot_of`` (fast mode only; the paper's mode integrates every state on its own): state ``i``
+    takes its quadrature panels and momentum scale from the pilot of state ``pilot_of[i]``
+    (:func:`ldpend.fast.integrate_ld_fast`), as :func:`ldpend.chaos_indicators` has each neighbour
+    take its centre's.
 
     Returns
     -------
@@ -109,7 +114,7 @@ def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="
     if mode == "fast":
         from .fast import integrate_ld_fast
 
-        return integrate_ld_fast(pend, states, tau, p, min(rtol, atol), max_steps=max_steps)
+        return integrate_ld_fast(pend, states, tau, p, min(rtol, atol), max_steps=max_steps, pilot_of=pilot_of)
     y0 = np.zeros((states.shape[0], 5))
     y0[:, :4] = states
     params = np.array([pend.alpha, pend.beta, p])

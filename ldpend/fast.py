@@ -96,6 +96,8 @@ PILOT_TIME = 10.0
 KAPPA = 0.5
 #: Skip the quadrature (the LD comes out 0): only for benchmarks/fast_ld.py's split of the cost.
 _SKIP_QUADRATURE = False
+#: False: ignore ``pilot_of`` (every state on its own pilot): only for benchmarks/fast_ld.py's comparison.
+_SHARED_PILOTS = True
 
 @contextlib.contextmanager
 def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
@@ -453,20 +455,21 @@ def _pilot(step_f, y0, pars, order, t_pilot, max_steps, scale_momenta):
 
 @nb.njit(cache=True, nogil=True)
 def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
-               tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta):
+               tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta, given_pilot, given_scales):
     """:func:`_run_batch_with` the quadrature of any resolution (:func:`_panels`)."""
     return _run_batch_with(_panels, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
                            max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active,
-                           scale_momenta)
+                           scale_momenta, given_pilot, given_scales)
 
 
 @nb.njit(cache=True, nogil=True)
 def _run_batch_6_8(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
-                   tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta):
+                   tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta, given_pilot,
+                   given_scales):
     """:func:`_run_batch_with` the quadrature for 6 nodes and 8-node Jacobi rules (:func:`_panels_6_8`)."""
     return _run_batch_with(_panels_6_8, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
                            max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active,
-                           scale_momenta)
+                           scale_momenta, given_pilot, given_scales)
 
 
 def _kernel_for(n_nodes, n_jacobi):
@@ -477,7 +480,8 @@ def _kernel_for(n_nodes, n_jacobi):
 
 @nb.njit(cache=True, inline="always", nogil=True)
 def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps,
-                    xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta):
+                    xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta,
+                    given_pilot, given_scales):
     """The LD, final state, status, step count and momentum scale of each lane of one batch, by
     heyoka's step at address ``step_f`` (:mod:`ldpend._heyoka_step`).
 
@@ -485,7 +489,10 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
     p2)``; ``pars`` (3, lanes): ``alpha``, ``beta`` and a third row the kernel sets: the pilot
     (``t_pilot``, :func:`_pilot`) sets each lane's base panels (:func:`_panel_grid`) and its momentum
     scale ``P`` (:func:`_momentum_scale`; 1 if not ``scale_momenta``), and the lane is integrated in
-    ``q = p / P`` (its node states and final state multiplied back).  Then one step of
+    ``q = p / P`` (its node states and final state multiplied back); a lane with
+    ``given_pilot[i] >= 0`` takes its pilot's step count and scale from ``given_pilot[i]``,
+    ``given_scales[i]`` instead (another trajectory's pilot, :func:`pilot`; the kernel's own pilot
+    runs only if some lane has none).  Then one step of
     all lanes at a time: each lane's step is recorded in a ring of the last steps (Taylor
     coefficients, start and end times); every base panel it completes is cut into ``m = ceil(steps /
     split_steps)`` equal sub-panels (``steps``: the lane's Taylor steps inside the base panel,
@@ -504,7 +511,14 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
     the first ``n_active`` lanes get panels and a quadrature (the others pad the batch: their LD
     stays 0)."""
     dim, lanes = y0.shape
-    pilot, scales = _pilot(step_f, y0, pars, order, t_pilot, max_steps, scale_momenta)
+    pilot = given_pilot.copy()
+    scales = given_scales.copy()
+    if np.any(pilot < 0):
+        own_pilot, own_scales = _pilot(step_f, y0, pars, order, t_pilot, max_steps, scale_momenta)
+        for i in range(lanes):
+            if pilot[i] < 0:
+                pilot[i] = own_pilot[i]
+                scales[i] = own_scales[i]
     n_panels, widths = _panel_grid(pilot, tau, t_pilot, panel_steps, quantum)
     state = y0.copy()
     pars = pars.copy()
@@ -646,18 +660,12 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
 _HS_STATUS = np.array([SUCCESS, MAX_STEPS, NOT_FINITE], dtype=np.int64)
 
 
-def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
-    """LD, final state, status and steps of one batch of ``BATCH`` states at heyoka tolerance ``tol``
-    (runs in a worker thread), with the quadrature's ``rules`` (:func:`_rules`);
-    the lanes from ``n_active`` on only pad the batch (no quadrature: their LD comes out 0).
-
-    Each lane has its own base panels, ``n_j`` of width ``tau / n_j``, ``n_j`` set by its own pilot
-    (``panel_steps`` mean Taylor steps per panel, rounded up to a multiple of ``PANEL_QUANTUM``, so
-    that nearby initial conditions, such as a point and its neighbours, share the panel grid and
-    their quadrature errors cancel in the indicators); a base panel where the steps are shorter
-    than that mean is cut into equal sub-panels (:data:`SPLIT`, :func:`_run_batch`).  A lane's
-    result never depends on the other lanes.
-    """
+def _lanes(pend, block, tol):
+    """heyoka's integrator at heyoka tolerance ``tol`` for this thread, the address of its step
+    (heyoka's compiled step driven by numba, :mod:`ldpend._heyoka_step`; if it cannot be loaded,
+    heyoka's own ``ta.step`` behind the same C signature: slow, Python at every step, the same
+    results), and one batch's initial states ``y0`` (6, ``BATCH``) and parameters (alpha, beta and
+    the momentum scale the kernel sets) from ``block`` (``BATCH``, 4)."""
     ta = _integrator(tol)
     y0 = np.empty((6, BATCH))
     y0[0] = np.cos(block[:, 0])
@@ -666,16 +674,54 @@ def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH):
     y0[3] = np.sin(block[:, 1])
     y0[4] = block[:, 2]
     y0[5] = block[:, 3]
-    pars = np.ones((3, BATCH))  # alpha, beta and the momentum scale the kernel sets
+    pars = np.ones((3, BATCH))
     pars[0] = pend.alpha
     pars[1] = pend.beta
     compiled = _hs.compiled_functions(ta)
-    # heyoka's compiled step driven by numba (ldpend._heyoka_step); if it cannot be loaded, heyoka's
-    # own ta.step behind the same C signature (slow: Python at every step; the same results)
     step_f = compiled[0] if compiled is not None else _python_step(ta)[1]
+    return ta, step_f, y0, pars
+
+
+def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH, given=None):
+    """LD, final state, status and steps of one batch of ``BATCH`` states at heyoka tolerance ``tol``
+    (runs in a worker thread), with the quadrature's ``rules`` (:func:`_rules`);
+    the lanes from ``n_active`` on only pad the batch (no quadrature: their LD comes out 0).
+
+    Each lane has its own base panels, ``n_j`` of width ``tau / n_j``, ``n_j`` set by its pilot
+    (``panel_steps`` mean Taylor steps per panel, rounded up to a multiple of ``PANEL_QUANTUM``);
+    a base panel where the steps are shorter than that mean is cut into equal sub-panels
+    (:data:`SPLIT`, :func:`_run_batch`).  The pilot is the lane's own, or, lane by lane,
+    ``given = (pilot_steps, scales)`` (``BATCH`` each; a negative step count: the lane's own): so
+    that a point and its neighbours share the panel grid and the momentum scale, and their
+    quadrature errors cancel in the indicators (:func:`integrate_ld_fast`'s ``pilot_of``).  A
+    lane's result never depends on the other lanes.
+    """
+    ta, step_f, y0, pars = _lanes(pend, block, tol)
+    if given is None:
+        given = (np.full(BATCH, -1, dtype=np.int64), np.ones(BATCH))
     ld, final, lane_status, steps, _ = _kernel_run(step_f, ta.order, y0, pars, pend, tau, p, max_steps, rules,
-                                                not _SKIP_QUADRATURE, n_active)
+                                                   not _SKIP_QUADRATURE, n_active, given=given)
     return ld, final, _HS_STATUS[lane_status], steps
+
+
+def pilot(pend, states, tau, tol, max_steps=1_000_000):
+    """The fast mode's pilot of each state (shape (n, 4)) at the mode's tolerance ``tol``: its Taylor
+    steps on ``[0, min(tau, PILOT_TIME)]`` (they set its panel grid) and its momentum scale
+    (:func:`_momentum_scale`; 1 under ``momentum_scaling(False)``), as the kernel's own pilot finds
+    them.  Returns ``(steps, scales)``."""
+    n = states.shape[0]
+    steps = np.empty(n, dtype=np.int64)
+    scales = np.empty(n)
+    for start in range(0, n, BATCH):
+        lanes = min(BATCH, n - start)
+        block = np.empty((BATCH, 4))
+        block[:lanes] = states[start:start + lanes]
+        block[lanes:] = states[start + lanes - 1]
+        ta, step_f, y0, pars = _lanes(pend, block, heyoka_tolerance(tol))
+        st, sc = _pilot(step_f, y0, pars, ta.order, min(float(tau), PILOT_TIME), max_steps, _scaling["enabled"])
+        steps[start:start + lanes] = st[:lanes]
+        scales[start:start + lanes] = sc[:lanes]
+    return steps, scales
 
 
 def _rules(tol, p):
@@ -687,18 +733,23 @@ def _rules(tol, p):
 
 
 def _kernel_run(step_f, order, y0, pars, pend, tau, p, max_steps, rules, with_quadrature=True, n_active=BATCH,
-                kernel=None):
+                kernel=None, given=None):
     """``(ld, final, status, steps, scales)`` of one batch by the kernel for the resolution of ``rules``
     (:func:`_rules`; the kernel :func:`_kernel_for` picks, or ``kernel``), with heyoka's compiled step
     at ``step_f`` of Taylor order ``order``; the rest of the kernel's arguments are this module's
     constants (:data:`PILOT_TIME`, :data:`PANEL_QUANTUM`, :data:`SPLIT`, :data:`KAPPA`) and the
     momentum scaling's switch (:func:`momentum_scaling`).  The status codes are
-    :mod:`ldpend._heyoka_step`'s; ``scales``: each lane's momentum scale."""
+    :mod:`ldpend._heyoka_step`'s; ``scales``: each lane's momentum scale.  ``given``: ``(pilot_steps,
+    scales)`` per lane, as :func:`_batch` takes it (default: every lane's own pilot)."""
     xn, wn, hinv, tx, tw, panel_steps = rules
+    lanes = y0.shape[1]
+    if given is None:
+        given = (np.full(lanes, -1, dtype=np.int64), np.ones(lanes))
     kernel = kernel or _kernel_for(xn.size, tx.shape[1])
     return kernel(step_f, y0, pars, order, float(tau), min(tau, PILOT_TIME), panel_steps, PANEL_QUANTUM,
                   SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
-                  with_quadrature, n_active, _scaling["enabled"])
+                  with_quadrature, n_active, _scaling["enabled"], np.asarray(given[0], dtype=np.int64),
+                  np.asarray(given[1], dtype=np.float64))
 
 
 _STEP_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
@@ -739,34 +790,55 @@ def _python_step(ta):
     return cache[id(ta)][1:]
 
 
-def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=None):
+def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=None, pilot_of=None):
     """Fast-mode LD of each state (already validated, shape (n, 4)).
 
     ``tol``: the mode's tolerance, ``min(rtol, atol)`` (heyoka integrates at
     :func:`heyoka_tolerance` of it).  Batches of ``BATCH`` states run in ``workers`` threads
-    (default: numba's thread count; heyoka and the quadrature kernel release the GIL).  Returns
-    ``(ld, final, stats, energy_drift)`` as :func:`ldpend.descriptors.integrate_ld`.
+    (default: numba's thread count; heyoka and the quadrature kernel release the GIL).
+    ``pilot_of`` (n ints, optional): state ``i`` takes the panel grid and momentum scale of the
+    pilot of state ``pilot_of[i]`` (:func:`pilot`) instead of its own, e.g. a neighbour its centre's,
+    so that the quadrature errors of a point and its neighbours cancel in the indicators (a
+    point's own pilot and one of a neighbour 1e-4 away round to different panel counts for 1--5 %
+    of the points of a level, for 78 % at alpha = sigma = 1/16, H0 = 1: issue 3, session 13).
+    Returns ``(ld, final, stats, energy_drift)`` as :func:`ldpend.descriptors.integrate_ld`.
     """
     from concurrent.futures import ThreadPoolExecutor
 
     n = states.shape[0]
     rules = _rules(tol, p)
     heyoka_tol = heyoka_tolerance(tol)
+    given_steps = np.full(n, -1, dtype=np.int64)
+    given_scales = np.ones(n)
+    if pilot_of is not None and _SHARED_PILOTS:
+        pilot_of = np.asarray(pilot_of)
+        if pilot_of.shape != (n,) or pilot_of.dtype.kind not in "iu" or np.any((pilot_of < 0) | (pilot_of >= n)):
+            raise ValueError(f"pilot_of must be {n} indices into states")
+        leaders, where = np.unique(pilot_of, return_inverse=True)
+        steps_l, scales_l = pilot(pend, states[leaders], tau, tol, max_steps)
+        given_steps, given_scales = steps_l[where], scales_l[where]
     blocks = []
     for start in range(0, n, BATCH):
         lanes = min(BATCH, n - start)
         block = np.empty((BATCH, 4))
         block[:lanes] = states[start:start + lanes]
         block[lanes:] = states[start + lanes - 1]  # padding lanes repeat the last state
-        blocks.append((block, lanes))
+        gs = np.empty(BATCH, dtype=np.int64)
+        gp = np.empty(BATCH)
+        gs[:lanes] = given_steps[start:start + lanes]
+        gs[lanes:] = given_steps[start + lanes - 1]
+        gp[:lanes] = given_scales[start:start + lanes]
+        gp[lanes:] = given_scales[start + lanes - 1]
+        blocks.append((block, lanes, (gs, gp)))
     if workers is None:
         workers = nb.get_num_threads()
     workers = max(1, min(int(workers), len(blocks)))
     if workers == 1:
-        results = [_batch(pend, b, tau, p, heyoka_tol, max_steps, rules, m) for b, m in blocks]
+        results = [_batch(pend, b, tau, p, heyoka_tol, max_steps, rules, m, g) for b, m, g in blocks]
     else:
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            results = list(pool.map(lambda bm: _batch(pend, bm[0], tau, p, heyoka_tol, max_steps, rules, bm[1]), blocks))
+            results = list(pool.map(lambda bmg: _batch(pend, bmg[0], tau, p, heyoka_tol, max_steps, rules, bmg[1],
+                                                       bmg[2]), blocks))
     ld = np.concatenate([r[0] for r in results])[:n]
     yf = np.concatenate([r[1] for r in results], axis=1)[:, :n]
     status = np.concatenate([r[2] for r in results])[:n]

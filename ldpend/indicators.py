@@ -84,7 +84,9 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
 
     Each point costs five trajectories: the point and its four neighbours (θ1 ± s, p1),
     (θ1, p1 ± s), each neighbour put back on the energy shell (:func:`ldpend.section.neighbours`),
-    integrated independently for ``tau`` (:func:`ldpend.descriptors.integrate_ld`).
+    integrated independently for ``tau`` (:func:`ldpend.descriptors.integrate_ld`; in the fast
+    mode on the centre's quadrature panels and momentum scale, its ``pilot_of``: the central LD is
+    the point's own, ``lagrangian_descriptor``'s, bit for bit).
 
     Parameters
     ----------
@@ -143,9 +145,11 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
         c = center[sl]
         v = valid[sl]
         batch = np.concatenate([c, nb_states[sl][v]])
-        ld, _, stats, dr = integrate_ld(pend, batch, tau=tau, p=p, rtol=rtol, atol=atol, mode=mode,
-                                        angles=angles, max_steps=max_steps)
         m = c.shape[0]
+        # the fast mode: each neighbour on its centre's quadrature panels and momentum scale
+        pilot_of = np.concatenate([np.arange(m), np.nonzero(v)[0]])
+        ld, _, stats, dr = integrate_ld(pend, batch, tau=tau, p=p, rtol=rtol, atol=atol, mode=mode,
+                                        angles=angles, max_steps=max_steps, pilot_of=pilot_of)
         ld0[sl] = ld[:m]
         drift[sl] = dr[:m]
         block = np.full(v.shape, np.nan)

@@ -398,3 +398,41 @@ def test_energy_six_digits_at_the_papers_tolerance(alpha, sigma, energy):
     _, _, stats, drift = fast.integrate_ld_fast(pend, states, 700.0, 0.5, 1e-8)
     assert (stats[:, 0] == 0).all()
     assert np.all(np.abs(drift) < 1e-6 * max(abs(energy), 1.0))
+
+
+def test_neighbours_share_the_centres_pilot():
+    """integrate_ld_fast's pilot_of: a state on another's pilot takes that pilot's panel grid (and
+    momentum scale); every state on its own pilot is the default, bit for bit; in chaos_indicators
+    the central LD is the point's own.  At alpha = sigma = 1/16, H0 = 1 a point's own pilot and its
+    neighbour's round to different panel counts (78 % of the points of the level, issue 3, session
+    13): there the neighbour's LD changes, by the quadrature's error only (the same trajectory)."""
+    from ldpend.section import neighbours
+
+    pend, energy = L.DoublePendulum(0.0625, 0.0625), 1.0
+    pts = L.sample_section(pend, energy, 8, seed=5)
+    centre = L.section_state(pend, energy, pts[:, 0], pts[:, 1])
+    nb_states, valid = neighbours(pend, energy, pts[:, 0], pts[:, 1], 1e-4)
+    def n_panels(st):
+        steps = fast.pilot(pend, st, 700.0, 1e-8)[0]
+        return fast._panel_grid(steps, 700.0, fast.PILOT_TIME, fast.PANEL_STEPS, fast.PANEL_QUANTUM)[0]
+
+    own_c = n_panels(centre)
+    found = [(i, j) for i in range(8) for j in range(4)
+             if valid[i, j] and n_panels(nb_states[i, j:j + 1])[0] != own_c[i]]
+    assert found  # the case this test is about
+    i, j = found[0]
+    states = np.array([centre[i], nb_states[i, j]])
+    ld_own, fin_own, st_own, _ = fast.integrate_ld_fast(pend, states, 700.0, 0.5, 1e-8)
+    ld_id, fin_id, st_id, _ = fast.integrate_ld_fast(pend, states, 700.0, 0.5, 1e-8, pilot_of=np.array([0, 1]))
+    for x, y in zip((ld_own, fin_own, st_own), (ld_id, fin_id, st_id)):
+        np.testing.assert_array_equal(x, y)
+    ld_sh, fin_sh, st_sh, _ = fast.integrate_ld_fast(pend, states, 700.0, 0.5, 1e-8, pilot_of=np.array([0, 0]))
+    assert ld_sh[0] == ld_own[0] and ld_sh[1] != ld_own[1]
+    assert abs(ld_sh[1] / ld_own[1] - 1) < 1e-7
+    np.testing.assert_array_equal(fin_sh, fin_own)  # the same steps: only the panels moved
+    np.testing.assert_array_equal(st_sh, st_own)
+    df = L.chaos_indicators(pend, energy, pts[:, 0], pts[:, 1], mode="fast")
+    np.testing.assert_array_equal(df.LD.to_numpy(), L.lagrangian_descriptor(pend, centre, mode="fast"))
+    for bad in (np.array([0]), np.array([0, 2]), np.array([0.0, 1.0]), np.array([-1, 0])):
+        with pytest.raises(ValueError, match="pilot_of"):
+            fast.integrate_ld_fast(pend, states, 700.0, 0.5, 1e-8, pilot_of=bad)
