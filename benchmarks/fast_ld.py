@@ -432,6 +432,7 @@ def part_cost():
     rtol = 1e-8
     lines = [header("Cost per point (five trajectories), one thread, rtol = atol = 1e-8")]
     rows = []
+    digits = {"paper": [], "fast": []}
     warm_up(("fast", "paper"))
     for (alpha, sigma, energy), g in groups():
         pend = L.DoublePendulum(alpha, sigma)
@@ -448,7 +449,7 @@ def part_cost():
                     return _timed(integrate_ld, pend, states, "fast", rtol_, pilot_of)
             return run
 
-        (t_paper, _, st_paper, _), (t_fast, _, st_fast, _), (t_hy, steps_hy), (t_unscaled, _, st_unscaled, _) = \
+        (t_paper, _, st_paper, dr_paper), (t_fast, _, st_fast, dr_fast), (t_hy, steps_hy), (t_unscaled, _, st_unscaled, _) = \
             interleaved_best([lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
                               lambda: heyoka_floor(pend, states, rtol), fast_variant(rtol, scaling=False)])
         (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop), (t_generic, *_) = interleaved_best([
@@ -458,6 +459,8 @@ def part_cost():
         (t_fast11, *_), (t_hy11, _) = interleaved_best([fast_variant(TOL11), lambda: heyoka_floor(pend, states, TOL11)])
         t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
         per = states.shape[0] / npts  # trajectories per point (5 unless a neighbour left the shell)
+        for mode, dr in (("paper", dr_paper), ("fast", dr_fast)):  # significant digits of energy kept
+            digits[mode].extend(-np.log10(np.maximum(np.abs(dr), 1e-300) / max(1.0, abs(energy))))
         rows.append({
             "sigma": sigma, "H0": energy, "points": npts,
             "scipy_ms": 1e3 * t_sp * per, "paper_ms": 1e3 * t_paper / npts, "fast_ms": 1e3 * t_fast / npts,
@@ -503,6 +506,9 @@ def part_cost():
                  f"{tot.paper_ms / tot['fast_5e-8_ms']:.2f}x, fast/heyoka floor at 5e-8 "
                  f"{tot['fast_5e-8_ms'] / tot['floor_heyoka_5e-8_ms']:.2f}x; at tol 1e-10 (order {fast.taylor_order(1e-10)}) "
                  f"{tot['fast_1e-10_ms'] / n:.4g} ms/point ({tot['fast_1e-10_ms'] / tot.fast_ms:.2f}x)\n")
+    lines.append("energy kept over tau = 700, significant digits -log10(|H(tau) - H0| / max(1, |H0|)) over the "
+                 f"{len(digits['fast'])} trajectories: " + ", ".join(
+                     f"{m} worst {np.min(d):.2f}, median {np.median(d):.2f}" for m, d in digits.items()) + "\n")
     steps = (t.steps_fast * t.points).sum() / (t.steps_unscaled * t.points).sum()
     lines.append(f"the momentum scaling (ldpend.fast._momentum_scale; fast_unscaled: without it, as before session 13): "
                  f"fast/fast_unscaled {tot.fast_ms / tot.fast_unscaled_ms:.3f}x, Taylor steps {steps:.3f}x; paper/"

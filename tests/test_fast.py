@@ -15,9 +15,10 @@ from ldpend import fast
 from ldpend.model import rhs_kernel
 
 # Converged LDs (tau = 700, p = 1/2) of two regular orbits: the fast mode at tol 1e-15 (Taylor order
-# 19 until issue 3's session 11, 20 since: within 7e-12 of these values) with the fine
+# 19 until issue 3's session 11, 20 since: within 7e-12 of these values; session 13's momentum
+# scaling moved them by 1e-12) with the fine
 # quadrature of benchmarks/fast_ld.py (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).
-# A second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node rules) agrees to 3e-11 and the
+# A second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node rules) agrees to 5e-12 and the
 # paper's mode at rtol 1e-13 (DOP853, a different integrator and quadrature) to 7e-8 and 3e-8
 # (benchmarks/results/fast_ld_accuracy.txt).
 REFERENCE = [
@@ -249,9 +250,10 @@ def test_resolution_follows_the_order():
 # ---------------------------------------------------------------- the LD against converged references
 
 def test_fast_ld_against_converged_reference(references):
-    """Measured: 2.9e-10 and 4.1e-9 at tol 1e-8 (Taylor order 12), 9.7e-11 and 1.1e-9 at 2e-9 (order
-    13), 3.4e-11 and 9e-14 at 1e-10 (order 14); the paper's mode at 1e-8 is off by 3e-5 and 3e-4.
-    (At order 11, the default before issue 3's session 11, 6e-11 and 4.9e-8.)"""
+    """Measured: 2.7e-10 and 3.6e-9 at tol 1e-8 (Taylor order 12), 6.5e-11 and 8.9e-10 at 2e-9 (order
+    13), 3.2e-12 and 2.5e-11 at 1e-10 (order 14); the paper's mode at 1e-8 is off by 2.6e-5 and 2.5e-4.
+    (Before the momentum scaling of issue 3's session 13: 2.9e-10 and 4.1e-9 at 1e-8; at order 11,
+    the default before session 11, 6e-11 and 4.9e-8, now 7.1e-10 and 7.9e-9.)"""
     for (pend, s, ref), bound8, bound_tight in zip(references, (1e-9, 1e-8), (1e-9, 1e-8)):
         ld8 = L.lagrangian_descriptor(pend, s, mode="fast")[0]
         assert abs(ld8 / ref - 1) < bound8
@@ -264,8 +266,8 @@ def test_fast_ld_against_converged_reference(references):
 
 def test_the_ld_converges_with_the_tolerance(references):
     """At tol 1e-12 and 1e-15 the quadrature follows the order (fast.RESOLUTION: panels of 2 steps,
-    8 nodes) and the LD keeps converging: measured 3e-11 and 2e-11 at 1e-12, 3e-11 and 4e-11
-    at 1e-15.  (With the resolution of tol 1e-8 at every tolerance it stalled at 2e-8 on the 16
+    8 nodes) and the LD keeps converging: measured 2.9e-12 and 3.4e-12 at 1e-12, 2.9e-12 and 3.1e-12
+    at 1e-15 (3e-11 and 4e-11 before the momentum scaling of issue 3's session 13).  (With the resolution of tol 1e-8 at every tolerance it stalled at 2e-8 on the 16
     regular orbits of benchmarks/fast_ld.py.)"""
     for pend, s, ref in references:
         for tol in (1e-12, 1e-15):
@@ -275,9 +277,8 @@ def test_the_ld_converges_with_the_tolerance(references):
 
 def test_default_quadrature_is_converged(references):
     """The quadrature of order 12 (the default tolerance) on its own: at tol 1e-15, where the
-    integration's error is negligible; measured 1.6e-10 and 1.3e-9, below the integration's error
-    at tol 1e-8 on the second orbit (4.1e-9; fast.RESOLUTION keeps the quadrature's own error
-    below the integration's)."""
+    integration's error is negligible; measured 1.3e-10 and 1.3e-9, below the integration's error
+    at tol 1e-8 on the second orbit (3.6e-9)."""
     for (pend, s, ref), bound in zip(references, (1e-9, 3e-9)):
         with fast.quadrature(*fast.resolution(1e-8)):
             ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
@@ -289,7 +290,7 @@ def test_panels_follow_the_step_size():
     benchmarks/fast_ld.py's HOLDOUT): with base panels of 4 *mean* steps alone, the LD misses the
     converged one by 4.0e-7 at tol 1e-8 and 1.0e-7 at 2e-9 (panels of 15 steps in the fast phases);
     with the base panels cut where the steps are short (fast.SPLIT) it is within 5e-9 (measured
-    2.4e-9 and 2.7e-10)."""
+    1.5e-9 and 1.6e-10; 2.4e-9 and 2.7e-10 before the momentum scaling of issue 3's session 13)."""
     pend, s = _state(2.0, 0.25, 7.0, 1.4674, -4.5672)
     ref = fast.reference_ld(pend, s)[0]
     for tol in (1e-8, 2e-9):
