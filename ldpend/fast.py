@@ -84,7 +84,12 @@ PANEL_STEPS = 4.0
 #: HOLDOUT; base panels cut by :data:`SPLIT`): ``benchmarks/results/fast_ld_settings.txt``.
 #: (Session 9 chose 4 steps at order 11 on POINTS alone, without the cut; HOLDOUT then showed
 #: quadrature errors of 8e-7.  Order 12 had panels of 3.5 steps until session 11, when it became
-#: the default: 4 steps meet the rule there too, and cost 5 % less.)
+#: the default: 4 steps meet the rule there too, and cost 5 % less.)  Issue 3's session 13
+#: scaled the momenta (:func:`_momentum_scale`), which cut the integration's own error at order
+#: 12 from 2.1e-8 to 1.8e-9 on those orbits: at 1e-8 the quadrature's (8.6e-9 with 4 steps) is now
+#: the larger, and the total stays within the tolerance on all 32 (8.1e-9); 3 steps would bring
+#: the quadrature's to 2.4e-9 for 9 % more time.  At order 13 (tol 1e-9) the total reaches 2.7e-9
+#: (integration 1.5e-9, quadrature 2.8e-9).
 RESOLUTION = ((11, 5.0, 6, 8), (12, PANEL_STEPS, N_NODES, N_JACOBI), (13, 3.0, 6, 8), (10**9, 2.0, 8, 8))
 _override = {}  # set by quadrature()
 _scaling = {"enabled": True}  # set by momentum_scaling()
@@ -421,7 +426,9 @@ def _momentum_scale(peak):
     relative above it; with ``|p|`` in the hundreds the relative control loosens the absolute
     accuracy of ``cos θ``, ``sin θ`` (which stay within 1) by as much: the one regular orbit of
     ``benchmarks/fast_ld.py``'s HOLDOUT whose LD missed 1e-8 at rtol 1e-8 (2.1e-8; α = σ = 16,
-    |p1| up to 163) comes within 2e-9 when the momenta are integrated as ``q = p / P``.  A scale
+    |p1| up to 163) comes within 3.3e-10 when the momenta are integrated as ``q = p / P``
+    (``P = 128``; all 32 regular orbits of POINTS and HOLDOUT within 8.1e-9, for 3.3 % more Taylor
+    steps).  A scale
     above the momenta loosens the control of ``p`` itself (``P`` times ``tol`` on ``p``) and costs
     accuracy on orbits with small momenta, hence a power of two *below* the peak (exact in binary:
     ``p = P q`` adds no rounding).  Issue 3, session 13.
@@ -871,9 +878,11 @@ def reference_ld(pend, states, tau=700.0, p=0.5):
     """Converged LDs: the fast mode at tol 1e-15 with a fine quadrature (:data:`REFERENCE_QUADRATURE`).
 
     How we know it converged: a second reference (tol 1e-14, panels of two steps, 8 nodes) agrees
-    with it to 5.4e-11 or better on the 16 regular orbits of ``benchmarks/fast_ld.py``, and the
-    paper's mode at rtol 1e-13 (another integrator, another quadrature) to 1e-7
-    (``benchmarks/results/fast_ld_accuracy.txt``).  Chaotic orbits
+    with it to 4.8e-12 or better on the 16 regular orbits of ``benchmarks/fast_ld.py`` (3.8e-12 on
+    its 16 HOLDOUT orbits; 5.6e-11 on session 11's machine), and the paper's mode at rtol 1e-13
+    (another integrator, another quadrature) to 1e-7 (``benchmarks/results/fast_ld_accuracy.txt``);
+    without the momentum scaling (before issue 3's session 13) the α = σ = 16 orbit of HOLDOUT, the
+    one the scaling is for, comes out within 4e-15 of it.  Chaotic orbits
     have no converged LD at tau = 700 (their LD changes by ~1 % with any change of method).
     """
     from .descriptors import lagrangian_descriptor

@@ -15,8 +15,8 @@ from ldpend import fast
 from ldpend.model import rhs_kernel
 
 # Converged LDs (tau = 700, p = 1/2) of two regular orbits: the fast mode at tol 1e-15 (Taylor order
-# 19 until issue 3's session 11, 20 since: within 7e-12 of these values; session 13's momentum
-# scaling moved them by 1e-12) with the fine
+# 19 until issue 3's session 11, 20 since: within 7e-12 of these values; with session 13's
+# momentum scaling within 4e-11, the digits stored) with the fine
 # quadrature of benchmarks/fast_ld.py (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).
 # A second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node rules) agrees to 5e-12 and the
 # paper's mode at rtol 1e-13 (DOP853, a different integrator and quadrature) to 7e-8 and 3e-8
