@@ -626,6 +626,13 @@ def todays_cost_factor(coarse):
             sl, nl = pick(stored_levels).iloc[0], pick(now).iloc[0]
             row["same_fractions"] = all(sl[f"fraction_{k}"] == nl[f"fraction_{k}"] for k in ("D", "R", "C", "S"))
             row["max_dfraction"] = max(abs(sl[f"fraction_{k}"] - nl[f"fraction_{k}"]) for k in ("D", "R", "C", "S"))
+            # the fractions that moved by more than 0.02 (stored -> today, and the histogram's peaks), and SALI's
+            row["moved"] = "; ".join(
+                f"{k} {sl[f'fraction_{k}']:.2f}->{nl[f'fraction_{k}']:.2f} ({int(nl[f'modality_{k}'])} peak(s))"
+                for k in ("D", "R", "C", "S") if abs(sl[f"fraction_{k}"] - nl[f"fraction_{k}"]) > 0.02 + 1e-9) or "-"
+            pend = L.DoublePendulum(level.alpha, level.sigma)
+            sali = L.sali(pend, level.energy, a.theta1.to_numpy(), a.p1.to_numpy(), t_final=2000.0)
+            row["SALI_fraction"] = float(np.mean(sali["chaotic"]))
         rows.append(row)
     sample = pd.DataFrame(rows)
     return sample.today_s.sum() / sample.stored_s.sum(), sample
@@ -662,7 +669,7 @@ def part_scale():
     lines.append(sample.to_string(index=False, float_format=lambda x: f"{x:.4g}") + "\n")
     lines.append(f"today / stored: {factor:.2f}, so the fast-mode study is about {hours * factor:,.0f} core-hours with "
                  f"today's code (the points recomputed are bitwise the stored ones: "
-                 f"{'yes' if sample.bitwise.all() else 'no; max_rel_*: the largest relative difference from the stored values, same_fractions: the level chaotic fractions of all four indicators unchanged, max_dfraction: the largest change of one'})\n")
+                 f"{'yes' if sample.bitwise.all() else 'no; max_rel_*: the largest relative difference from the stored values, same_fractions: the level chaotic fractions of all four indicators unchanged, max_dfraction: the largest change of one, moved: the fractions that changed by more than 0.02 and the number of peaks of the histogram today; SALI_fraction: the chaotic fraction of the level by SALI, t_final 2000'})\n")
     for name in ("alpha1_fast_n100", "alpha1_sigma8_n200", "fig5_slice_n100"):
         st = sweep.sweep_status(data / name)
         lines.append(f"book sweep data/{name}: {st.core_hours.sum():.2f} core-hours "
