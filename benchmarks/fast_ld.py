@@ -44,6 +44,8 @@ classification
     Ensembles of ``--n-class`` points at (alpha, sigma, H0) = (1, 1, 20) and (1, 8, 0): how often
     the fast and the paper's modes agree per indicator (each with its own histogram threshold),
     and a figure of where they disagree on the section; SALI (t_final = 2000) says which is right.
+    For the orbits SALI calls regular, each mode's D, R, C, S against converged values (the fast
+    mode at tol 1e-12 with a finer quadrature): the factor-2 target beyond the fixed points.
 
 scale
     The core-hours of the paper's full study and of the book's sweeps, from the stored sweeps'
@@ -705,6 +707,16 @@ def part_classification(n_class):
                      f"({numba.get_num_threads()} threads) paper {secs['paper']:.1f} s, fast {secs['fast']:.1f} s\n")
         classified = {m: L.classify(res[m]).table for m in res}
         truth = L.sali(pend, energy, pts[:, 0], pts[:, 1], t_final=2000.0)["chaotic"].to_numpy(dtype=bool)
+        # the indicators of the regular orbits (by SALI) against converged ones (tol 1e-12, quadrature REF2)
+        reg = ~truth
+        with fast.quadrature(**REF2):
+            conv = L.chaos_indicators(pend, energy, pts[reg, 0], pts[reg, 1], mode="fast", rtol=1e-12, atol=1e-12)
+        parts = []
+        for m in res:
+            factor = {k: np.exp(np.abs(np.log(res[m][k].to_numpy()[reg] / conv[k].to_numpy()))) for k in INDICATORS}
+            parts.append(f"{m}: " + ", ".join(f"{k} worst {f.max():.3g}, {int((f > 2).sum())} beyond 2" for k, f in factor.items()))
+        lines.append(f"indicators of the {int(reg.sum())} regular orbits (SALI) / converged (fast mode, tol 1e-12, "
+                     f"quadrature {REF2}): " + "; ".join(parts) + "\n")
         for j, k in enumerate(INDICATORS):
             cl = {m: classified[m][f"chaotic_{k}"].to_numpy(dtype=bool, na_value=False) for m in res}
             agree = np.mean(cl["paper"] == cl["fast"])
