@@ -428,10 +428,9 @@ def _momentum_scale(peak):
     ``benchmarks/fast_ld.py``'s HOLDOUT whose LD missed 1e-8 at rtol 1e-8 (2.1e-8; α = σ = 16,
     |p1| up to 163) comes within 3.3e-10 when the momenta are integrated as ``q = p / P``
     (``P = 128``; all 32 regular orbits of POINTS and HOLDOUT within 8.1e-9, for 3.3 % more Taylor
-    steps).  A scale
-    above the momenta loosens the control of ``p`` itself (``P`` times ``tol`` on ``p``) and costs
-    accuracy on orbits with small momenta, hence a power of two *below* the peak (exact in binary:
-    ``p = P q`` adds no rounding).  Issue 3, session 13.
+    steps).  A scale above the momenta loosens the control of ``p`` itself (``P`` times ``tol`` on
+    ``p``) and costs accuracy on orbits with small momenta, hence a power of two *below* the peak
+    (exact in binary: ``p = P q`` adds no rounding).  Issue 3, session 13.
     """
     if not (peak >= 1.0 and math.isfinite(peak)):
         return 1.0
