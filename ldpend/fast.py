@@ -703,11 +703,19 @@ def _batch(pend, block, tau, p, tol, max_steps, rules, n_active=BATCH, given=Non
     lane's result never depends on the other lanes.
     """
     ta, step_f, y0, pars = _lanes(pend, block, tol)
-    if given is None:
-        given = (np.full(BATCH, -1, dtype=np.int64), np.ones(BATCH))
     ld, final, lane_status, steps, _ = _kernel_run(step_f, ta.order, y0, pars, pend, tau, p, max_steps, rules,
                                                    not _SKIP_QUADRATURE, n_active, given=given)
     return ld, final, _HS_STATUS[lane_status], steps
+
+
+def _padded(a, start):
+    """``(rows, lanes)``: rows ``start`` to ``start + BATCH`` of ``a`` as one batch, the last row
+    repeated past the end of ``a`` (the padding lanes), and how many rows are ``a``'s."""
+    lanes = min(BATCH, a.shape[0] - start)
+    out = np.empty((BATCH,) + a.shape[1:], dtype=a.dtype)
+    out[:lanes] = a[start:start + lanes]
+    out[lanes:] = a[start + lanes - 1]
+    return out, lanes
 
 
 def pilot(pend, states, tau, tol, max_steps=1_000_000):
@@ -719,10 +727,7 @@ def pilot(pend, states, tau, tol, max_steps=1_000_000):
     steps = np.empty(n, dtype=np.int64)
     scales = np.empty(n)
     for start in range(0, n, BATCH):
-        lanes = min(BATCH, n - start)
-        block = np.empty((BATCH, 4))
-        block[:lanes] = states[start:start + lanes]
-        block[lanes:] = states[start + lanes - 1]
+        block, lanes = _padded(states, start)
         ta, step_f, y0, pars = _lanes(pend, block, heyoka_tolerance(tol))
         st, sc = _pilot(step_f, y0, pars, ta.order, min(float(tau), PILOT_TIME), max_steps, _scaling["enabled"])
         steps[start:start + lanes] = st[:lanes]
@@ -825,17 +830,8 @@ def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=No
         given_steps, given_scales = steps_l[where], scales_l[where]
     blocks = []
     for start in range(0, n, BATCH):
-        lanes = min(BATCH, n - start)
-        block = np.empty((BATCH, 4))
-        block[:lanes] = states[start:start + lanes]
-        block[lanes:] = states[start + lanes - 1]  # padding lanes repeat the last state
-        gs = np.empty(BATCH, dtype=np.int64)
-        gp = np.empty(BATCH)
-        gs[:lanes] = given_steps[start:start + lanes]
-        gs[lanes:] = given_steps[start + lanes - 1]
-        gp[:lanes] = given_scales[start:start + lanes]
-        gp[lanes:] = given_scales[start + lanes - 1]
-        blocks.append((block, lanes, (gs, gp)))
+        block, lanes = _padded(states, start)  # padding lanes repeat the last state
+        blocks.append((block, lanes, (_padded(given_steps, start)[0], _padded(given_scales, start)[0])))
     if workers is None:
         workers = nb.get_num_threads()
     workers = max(1, min(int(workers), len(blocks)))
