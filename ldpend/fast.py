@@ -36,11 +36,11 @@ The mode's tolerance is ``tol = min(rtol, atol)``, a target for the LD's relativ
 heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it)
 that sets only its Taylor order, ceil(1 - ln(tol) / 2) (the step sizes follow from the Taylor
 coefficients, so all tolerances of one order give the same trajectory).  At heyoka's own order
-for ``tol`` the LD of a regular orbit comes out about ten times less accurate than ``tol`` (order
-11 at 1e-8: within 1.4e-7 of converged on the benchmark's 16 regular orbits), so this mode
-integrates one order higher: at heyoka tolerance ``tol * exp(-2)`` (:func:`heyoka_tolerance`,
-:func:`taylor_order`; order 12 at 1e-8, where those 16 LDs come within 5.3e-9; issue 3, session
-11).  The integration statistics report Taylor steps in place of
+for ``tol`` the LD of a regular orbit comes out several times less accurate than ``tol`` (order
+11 at 1e-8: within 1.4e-7 of converged on the benchmark's 16 regular orbits until issue 3's
+session 13, 3.1e-8 with its momentum scaling), so this mode integrates one order higher: at heyoka
+tolerance ``tol * exp(-2)`` (:func:`heyoka_tolerance`, :func:`taylor_order`; order 12 at 1e-8,
+where those 16 LDs come within 5.3e-9, 4.9e-9 with the scaling; issue 3, session 11).  The integration statistics report Taylor steps in place of
 right-hand-side evaluations (``nfev``: steps, ``naccept``: steps, ``nreject``: 0; a Taylor step
 is never rejected).  Accuracy and cost against the paper's mode, SciPy and a converged reference:
 ``benchmarks/fast_ld.py``.

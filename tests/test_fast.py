@@ -392,7 +392,8 @@ def test_short_tau_and_tiny_ensembles():
 @pytest.mark.parametrize("alpha,sigma,energy", [(1.0, 1.0, 5.0), (1.0, 1.0, 20.0), (1.0, 8.0, 100.0), (2.0, 0.5, 3.0)])
 def test_energy_six_digits_at_the_papers_tolerance(alpha, sigma, energy):
     """Issue 2's target: energy kept to 6 significant digits over tau = 700 at 1e-8 (the paper
-    claims 4).  Measured over benchmarks/fast_ld.py's 28 points: worst 6.5 digits (median 7.4)."""
+    claims 4).  Measured over the 140 trajectories of benchmarks/fast_ld.py's cost part: worst 8.46
+    digits (median 9.28; session 13; 6.5 and 7.4 at Taylor order 11, before session 11)."""
     pend = L.DoublePendulum(alpha, sigma)
     pts = L.sample_section(pend, energy, 6, seed=9)
     states = L.section_state(pend, energy, pts[:, 0], pts[:, 1])
