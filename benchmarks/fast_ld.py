@@ -321,33 +321,20 @@ def scipy_trajectory(pend, state, rtol=1e-8):
 def heyoka_floor(pend, states, tol):
     """The bare flow by heyoka, batch mode, same variables and tolerance as the fast mode at ``tol``
     (heyoka's tolerance ``fast.heyoka_tolerance(tol)``; the momenta divided by each lane's momentum
-    scale, found by the fast mode's own pilot, ``fast._pilot``, outside the timing)."""
-    from ldpend import _heyoka_step
-
-    ta = fast._integrator(fast.heyoka_tolerance(tol))
-    compiled = _heyoka_step.compiled_functions(ta)
-    step_f = compiled[0] if compiled is not None else fast._python_step(ta)[1]
-    n = states.shape[0]
+    scale, found by the fast mode's own pilot, ``fast.pilot``, before the timing)."""
+    _, scales = fast.pilot(pend, states, TAU, tol)
     steps = 0
     t0 = time.perf_counter()
-    for start in range(0, n, fast.BATCH):
-        block = np.empty((fast.BATCH, 4))
-        lanes = min(fast.BATCH, n - start)
-        block[:lanes] = states[start:start + lanes]
-        block[lanes:] = states[start + lanes - 1]
-        y0 = np.array([np.cos(block[:, 0]), np.sin(block[:, 0]), np.cos(block[:, 1]), np.sin(block[:, 1]),
-                       block[:, 2], block[:, 3]])
-        pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH, [1.0] * fast.BATCH])
-        t1 = time.perf_counter()
-        _, scales = fast._pilot(step_f, y0, pars, ta.order, min(TAU, fast.PILOT_TIME), 10**6,
-                                fast._scaling["enabled"])
-        t0 += time.perf_counter() - t1  # not timed
+    for start in range(0, states.shape[0], fast.BATCH):
+        block, lanes = fast._padded(states, start)
+        ta, _, y0, _ = fast._lanes(pend, block, fast.heyoka_tolerance(tol))
+        lane_scales = fast._padded(scales, start)[0]
         ta.pars[0] = pend.alpha
         ta.pars[1] = pend.beta
-        ta.pars[2] = scales
+        ta.pars[2] = lane_scales
         ta.set_time(np.zeros(fast.BATCH))
         ta.state[:] = y0
-        ta.state[4:] /= scales
+        ta.state[4:] /= lane_scales
         ta.propagate_until(TAU)
         steps += sum(r[3] for r in ta.propagate_res[:lanes])
     return time.perf_counter() - t0, steps
@@ -685,6 +672,33 @@ def _timed(fn, pend, states, mode, rtol, pilot_of=None):
     return time.perf_counter() - t0, ld, stats, drift
 
 
+#: Levels where the classification part counts how often a point's own pilot and its neighbours'
+#: would give different quadrature panels or momentum scales (``pilot_mismatch``).
+PILOT_LEVELS = [(1.0, 1.0, 20.0), (1.0, 8.0, 0.0), (1.0, 8.0, 20.0), (1.0, 8.0, 100.0), (0.0625, 0.0625, 1.0)]
+
+
+def pilot_mismatch(alpha, sigma, energy, n, seed=1):
+    """Of ``n`` points of the level, how many have a valid neighbour (spacing 1e-4) whose own pilot
+    (``fast.pilot``) gives another panel count, and another momentum scale, than the point's: what
+    ``chaos_indicators``'s ``pilot_of`` (each neighbour on its centre's pilot) removes."""
+    from ldpend.section import neighbours
+
+    pend = L.DoublePendulum(alpha, sigma)
+    pts = L.sample_section(pend, energy, n, seed=seed)
+    centre = L.section_state(pend, energy, pts[:, 0], pts[:, 1])
+    nb_states, valid = neighbours(pend, energy, pts[:, 0], pts[:, 1], 1e-4)
+    panel_steps = fast.resolution(1e-8)[0]
+    counts = []
+    for st in (centre, nb_states.reshape(-1, 4)):
+        steps, scales = fast.pilot(pend, st, TAU, 1e-8)
+        counts.append((fast._panel_grid(steps, TAU, fast.PILOT_TIME, panel_steps, fast.PANEL_QUANTUM)[0], scales))
+    (n_c, p_c), (n_nb, p_nb) = counts
+    n_nb, p_nb = n_nb.reshape(n, 4), p_nb.reshape(n, 4)
+    other_panels = (valid & (n_nb != n_c[:, None])).any(axis=1)
+    other_scale = (valid & (p_nb != p_c[:, None])).any(axis=1)
+    return int(other_panels.sum()), int(other_scale.sum())
+
+
 def part_classification(n_class):
     import matplotlib
 
@@ -736,6 +750,12 @@ def part_classification(n_class):
             ax.set_ylabel("p1")
             if j == 0:
                 ax.legend(loc="upper right", fontsize=8)
+    lines.append(f"\n## Neighbours on their own pilots ({n_class} points per level, tol 1e-8): points with a "
+                 "neighbour whose own panel count / momentum scale differs from the point's\n")
+    for alpha, sigma, energy in PILOT_LEVELS:
+        panels, scale = pilot_mismatch(alpha, sigma, energy, n_class)
+        lines.append(f"alpha = {alpha:g}, sigma = {sigma:g}, H0 = {energy:g}: panel count {panels} "
+                     f"({panels / n_class:.1%}), momentum scale {scale} ({scale / n_class:.1%})\n")
     fig.suptitle("Fast vs paper mode: red/blue = chaotic/regular (both agree), black circles = disagreement")
     fig.tight_layout()
     RESULTS.mkdir(exist_ok=True)

@@ -810,8 +810,9 @@ def integrate_ld_fast(pend, states, tau, p, tol, max_steps=1_000_000, workers=No
     ``pilot_of`` (n ints, optional): state ``i`` takes the panel grid and momentum scale of the
     pilot of state ``pilot_of[i]`` (:func:`pilot`) instead of its own, e.g. a neighbour its centre's,
     so that the quadrature errors of a point and its neighbours cancel in the indicators (a
-    point's own pilot and one of a neighbour 1e-4 away round to different panel counts for 1--5 %
-    of the points of a level, for 78 % at alpha = sigma = 1/16, H0 = 1: issue 3, session 13).
+    point's own pilot and one of a neighbour 1e-4 away round to different panel counts for 1.6--7.2 %
+    of the points of four levels at alpha = 1, for 82 % at alpha = sigma = 1/16, H0 = 1:
+    ``benchmarks/fast_ld.py --part classification``).
     Returns ``(ld, final, stats, energy_drift)`` as :func:`ldpend.descriptors.integrate_ld`.
     """
     from concurrent.futures import ThreadPoolExecutor

@@ -406,8 +406,9 @@ def test_neighbours_share_the_centres_pilot():
     """integrate_ld_fast's pilot_of: a state on another's pilot takes that pilot's panel grid (and
     momentum scale); every state on its own pilot is the default, bit for bit; in chaos_indicators
     the central LD is the point's own.  At alpha = sigma = 1/16, H0 = 1 a point's own pilot and its
-    neighbour's round to different panel counts (78 % of the points of the level, issue 3, session
-    13): there the neighbour's LD changes, by the quadrature's error only (the same trajectory)."""
+    neighbour's round to different panel counts (82 % of the points of the level: benchmarks/
+    fast_ld.py --part classification): there the neighbour's LD changes, by the quadrature's error
+    only (the same trajectory)."""
     from ldpend.section import neighbours
 
     pend, energy = L.DoublePendulum(0.0625, 0.0625), 1.0
