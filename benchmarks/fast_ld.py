@@ -29,7 +29,8 @@ cost
     the fast mode's time into integration, dense output and quadrature.
     The floors integrate the same variables as the fast mode (heyoka's: the momenta divided by each
     lane's momentum scale, from the fast mode's own pilot, not timed).  ``fast_unscaled``: the
-    fast mode without its momentum scaling (before session 13), timed beside it.
+    fast mode without its momentum scaling (before session 13), timed beside it; ``fast_kappa0.5``:
+    the fast mode with the plain/careful switch of before session 14 (``fast.KAPPA = 0.5``), likewise.
     The fast mode is also timed at tol 5e-8 (``TOL11``: Taylor order 11, its default until
     session 11, when the tolerance 1e-8 moved to order 12; beside heyoka's floor at that
     tolerance) and 1e-10, and at 1e-8 with the kernel for any resolution (``fast_generic``:
@@ -45,7 +46,9 @@ classification
     the fast and the paper's modes agree per indicator (each with its own histogram threshold),
     and a figure of where they disagree on the section; SALI (t_final = 2000) says which is right.
     For the orbits SALI calls regular, each mode's D, R, C, S against converged values (the fast
-    mode at tol 1e-12 with a finer quadrature): the factor-2 target beyond the fixed points.
+    mode at tol 1e-12 with a finer quadrature): the factor-2 target beyond the fixed points; the
+    same on the SALI-regular orbits of four more levels (``REGULAR_LEVELS``), with the fast mode's
+    plain/careful switch of before session 14 beside it (``kappa_0.5``).
 
 scale
     The core-hours of the paper's full study and of the book's sweeps, from the stored sweeps'
@@ -431,16 +434,18 @@ def part_cost():
         first = np.cumsum([0] + [len(x) for x in parts[:-1]])
         pilot_of = np.concatenate([np.full(len(x), f) for x, f in zip(parts, first)])
         npts = len(g)
-        def fast_variant(rtol_, dense_only=False, generic=False, scaling=True):
+        def fast_variant(rtol_, dense_only=False, generic=False, scaling=True, kappa_=None):
             def run():
                 with without_quadrature() if dense_only else contextlib.nullcontext(), \
-                        generic_kernel() if generic else contextlib.nullcontext(), fast.momentum_scaling(scaling):
+                        generic_kernel() if generic else contextlib.nullcontext(), fast.momentum_scaling(scaling), \
+                        kappa(kappa_) if kappa_ is not None else contextlib.nullcontext():
                     return _timed(integrate_ld, pend, states, "fast", rtol_, pilot_of)
             return run
 
-        (t_paper, _, st_paper, dr_paper), (t_fast, _, st_fast, dr_fast), (t_hy, steps_hy), (t_unscaled, _, st_unscaled, _) = \
-            interleaved_best([lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
-                              lambda: heyoka_floor(pend, states, rtol), fast_variant(rtol, scaling=False)])
+        (t_paper, _, st_paper, dr_paper), (t_fast, _, st_fast, dr_fast), (t_hy, steps_hy), (t_unscaled, _, st_unscaled, _), \
+            (t_kappa05, *_) = interleaved_best([lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
+                                                lambda: heyoka_floor(pend, states, rtol), fast_variant(rtol, scaling=False),
+                                                fast_variant(rtol, kappa_=0.5)])
         (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop), (t_generic, *_) = interleaved_best([
             fast_variant(1e-10), fast_variant(rtol, dense_only=True), lambda: dop853_floor(pend, states, rtol),
             fast_variant(rtol, generic=True)])
@@ -456,6 +461,7 @@ def part_cost():
             "fast_5e-8_ms": 1e3 * t_fast11 / npts, "floor_heyoka_5e-8_ms": 1e3 * t_hy11 / npts,
             "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
             "fast_generic_ms": 1e3 * t_generic / npts, "fast_unscaled_ms": 1e3 * t_unscaled / npts,
+            "fast_kappa0.5_ms": 1e3 * t_kappa05 / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
             "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
             "nfev_scipy": nfev_sp, "nfev_paper": st_paper[:, 1].mean(), "steps_fast": st_fast[:, 1].mean(),
@@ -468,7 +474,8 @@ def part_cost():
                  "trajectories per point)\n")
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
     tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms", "fast_5e-8_ms",
-             "floor_heyoka_5e-8_ms", "fast_1e-10_ms", "fast_generic_ms", "fast_unscaled_ms"]].mul(t.points, axis=0).sum()
+             "floor_heyoka_5e-8_ms", "fast_1e-10_ms", "fast_generic_ms", "fast_unscaled_ms",
+             "fast_kappa0.5_ms"]].mul(t.points, axis=0).sum()
     n = t.points.sum()
     lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
                  f"per point, the panels and the states at the quadrature nodes (on the steps' Taylor polynomials) "
@@ -502,6 +509,9 @@ def part_cost():
     lines.append(f"the momentum scaling (ldpend.fast._momentum_scale; fast_unscaled: without it, as before session 13): "
                  f"fast/fast_unscaled {tot.fast_ms / tot.fast_unscaled_ms:.3f}x, Taylor steps {steps:.3f}x; paper/"
                  f"fast_unscaled {tot.paper_ms / tot.fast_unscaled_ms:.2f}x\n")
+    lines.append(f"the plain/careful switch (ldpend.fast.KAPPA = {fast.KAPPA}; fast_kappa0.5: 0.5, as before session 14): "
+                 f"fast/fast_kappa0.5 {tot.fast_ms / tot['fast_kappa0.5_ms']:.3f}x; paper/fast_kappa0.5 "
+                 f"{tot.paper_ms / tot['fast_kappa0.5_ms']:.2f}x\n")
     write("cost", lines)
 
 
@@ -699,6 +709,67 @@ def pilot_mismatch(alpha, sigma, energy, n, seed=1):
     return int(other_panels.sum()), int(other_scale.sum())
 
 
+#: Levels where the classification part compares the indicators of SALI-regular orbits (100 points per
+#: level, seed 21; SALI t_final 5000: a sticky orbit at (1, 8, -5) that SALI calls regular at 2000
+#: crosses its threshold at 2556) with converged ones, for each mode and for the fast mode with the
+#: plain/careful switch of before session 14 (``kappa_0.5``: ``fast.KAPPA = 0.5``).
+REGULAR_LEVELS = [(1.0, 8.0, 20.0), (1.0, 1.0, 20.0), (1.0, 8.0, 100.0), (1.0, 8.0, -5.0)]
+
+
+@contextlib.contextmanager
+def kappa(value):
+    """Temporarily set the fast mode's plain/careful switch ``fast.KAPPA``."""
+    old = fast.KAPPA
+    fast.KAPPA = value
+    try:
+        yield
+    finally:
+        fast.KAPPA = old
+
+
+def indicator_factors(pend, energy, pts, conv, **kw):
+    """Per indicator, ``exp|log(value / converged)|`` of the points ``pts`` (``conv``: converged values)."""
+    res = L.chaos_indicators(pend, energy, pts[:, 0], pts[:, 1], **kw)
+    return {k: np.exp(np.abs(np.log(res[k].to_numpy() / conv[k].to_numpy()))) for k in INDICATORS}
+
+
+def regular_orbits(n=100, seed=21, t_final=5000.0):
+    """Lines: per level of ``REGULAR_LEVELS``, each mode's worst factor per indicator on the SALI-regular
+    orbits, how many orbits have an indicator beyond a factor 2, and which."""
+    lines = [f"\n## Regular orbits at {len(REGULAR_LEVELS)} more levels: {n} points per level "
+             f"(sample_section, seed {seed}), those SALI (t_final {t_final:g}) calls regular; D, R, C, S / converged "
+             f"(fast mode, tol 1e-12, quadrature {REF2}), rtol 1e-8; kappa_0.5: the fast mode with fast.KAPPA = 0.5 "
+             f"(before session 14; now {fast.KAPPA})\n"]
+    variants = {"paper": dict(mode="paper"), "fast": dict(mode="fast"), "kappa_0.5": dict(mode="fast")}
+    total = {m: 0 for m in variants}
+    n_reg = 0
+    for alpha, sigma, energy in REGULAR_LEVELS:
+        pend = L.DoublePendulum(alpha, sigma)
+        pts = L.sample_section(pend, energy, n, seed=seed)
+        chaotic = L.sali(pend, energy, pts[:, 0], pts[:, 1], t_final=t_final)["chaotic"].to_numpy(dtype=bool)
+        reg = pts[~chaotic]
+        n_reg += len(reg)
+        with fast.quadrature(**REF2):
+            conv = L.chaos_indicators(pend, energy, reg[:, 0], reg[:, 1], mode="fast", rtol=1e-12, atol=1e-12)
+        parts = []
+        for m, kw in variants.items():
+            with kappa(0.5) if m == "kappa_0.5" else contextlib.nullcontext():
+                f = indicator_factors(pend, energy, reg, conv, **kw)
+            worst = np.maximum.reduce([f[k] for k in INDICATORS])
+            beyond = np.flatnonzero(worst > 2)
+            total[m] += beyond.size
+            text = f"{m}: " + ", ".join(f"{k} {f[k].max():.3g}" for k in INDICATORS) + f"; {beyond.size} beyond 2"
+            if m != "paper" and beyond.size:
+                text += " (" + ", ".join(f"({reg[i, 0]:.4f}, {reg[i, 1]:.4f}): " + "/".join(f"{f[k][i]:.2f}" for k in INDICATORS)
+                                         for i in beyond) + ")"
+            parts.append(text)
+        lines.append(f"alpha = {alpha:g}, sigma = {sigma:g}, H0 = {energy:g}: {len(reg)} regular; worst factor "
+                     + "; ".join(parts) + "\n")
+    lines.append(f"all levels: {n_reg} regular orbits; with an indicator beyond a factor 2: "
+                 + ", ".join(f"{m} {c}" for m, c in total.items()) + "\n")
+    return lines
+
+
 def part_classification(n_class):
     import matplotlib
 
@@ -756,6 +827,7 @@ def part_classification(n_class):
         panels, scale = pilot_mismatch(alpha, sigma, energy, n_class)
         lines.append(f"alpha = {alpha:g}, sigma = {sigma:g}, H0 = {energy:g}: panel count {panels} "
                      f"({panels / n_class:.1%}), momentum scale {scale} ({scale / n_class:.1%})\n")
+    lines += regular_orbits()
     fig.suptitle("Fast vs paper mode: red/blue = chaotic/regular (both agree), black circles = disagreement")
     fig.tight_layout()
     RESULTS.mkdir(exist_ok=True)

@@ -40,7 +40,8 @@ for ``tol`` the LD of a regular orbit comes out several times less accurate than
 11 at 1e-8: within 1.4e-7 of converged on the benchmark's 16 regular orbits until issue 3's
 session 13, 3.1e-8 with its momentum scaling), so this mode integrates one order higher: at heyoka
 tolerance ``tol * exp(-2)`` (:func:`heyoka_tolerance`, :func:`taylor_order`; order 12 at 1e-8,
-where those 16 LDs come within 5.3e-9, 4.9e-9 with the scaling; issue 3, session 11).  The integration statistics report Taylor steps in place of
+where those 16 LDs come within 5.3e-9, 4.9e-9 with the scaling, 2.4e-9 with session 14's
+:data:`KAPPA`; issue 3, session 11).  The integration statistics report Taylor steps in place of
 right-hand-side evaluations (``nfev``: steps, ``naccept``: steps, ``nreject``: 0; a Taylor step
 is never rejected).  Accuracy and cost against the paper's mode, SciPy and a converged reference:
 ``benchmarks/fast_ld.py``.
@@ -84,21 +85,30 @@ PANEL_STEPS = 4.0
 #: HOLDOUT; base panels cut by :data:`SPLIT`): ``benchmarks/results/fast_ld_settings.txt``.
 #: (Session 9 chose 4 steps at order 11 on POINTS alone, without the cut; HOLDOUT then showed
 #: quadrature errors of 8e-7.  Order 12 had panels of 3.5 steps until session 11, when it became
-#: the default: 4 steps meet the rule there too, and cost 5 % less.)  Issue 3's session 13
+#: the default: 4 steps met the rule there too, and cost 5 % less.)  Issue 3's session 13
 #: scaled the momenta (:func:`_momentum_scale`), which cut the integration's own error at order
-#: 12 from 2.1e-8 to 1.8e-9 on those orbits: at 1e-8 the quadrature's (8.6e-9 with 4 steps) is now
-#: the larger, and the total stays within the tolerance on all 32 (8.1e-9); 3 steps would bring
-#: the quadrature's to 2.4e-9 for 9 % more time.  At order 13 (tol 1e-9) the total reaches 2.7e-9
-#: (integration 1.5e-9, quadrature 2.8e-9).
-RESOLUTION = ((11, 5.0, 6, 8), (12, PANEL_STEPS, N_NODES, N_JACOBI), (13, 3.0, 6, 8), (10**9, 2.0, 8, 8))
+#: 12 from 2.1e-8 to 1.8e-9 on those orbits; session 14's plain/careful switch (:data:`KAPPA`)
+#: cut the quadrature's with 4 steps from 8.6e-9 to 2.5e-9: at 1e-8 the quadrature's error is
+#: still a little the larger and the total within 2.9e-9 on all 32, where 3.5 steps (quadrature
+#: 6.8e-10) would cost 4 % more.  Order 13 had panels of 3 steps until session 14; since then 3.5
+#: steps keep its quadrature's error (6.0e-10) below the integration's (1.5e-9) for 4 % less time.
+RESOLUTION = ((11, 5.0, 6, 8), (12, PANEL_STEPS, N_NODES, N_JACOBI), (13, 3.5, 6, 8), (10**9, 2.0, 8, 8))
 _override = {}  # set by quadrature()
 _scaling = {"enabled": True}  # set by momentum_scaling()
 #: Panel counts are rounded up to a multiple of this (see :func:`_batch`).
 PANEL_QUANTUM = 64
 #: Time span of the pilot integration that sets the panel width.
 PILOT_TIME = 10.0
-#: A panel is integrated by the plain rule only if min |f_i| >= KAPPA max |f_i| on its nodes.
-KAPPA = 0.5
+#: A panel is integrated by the plain rule only if min |f_i| >= KAPPA max |f_i| on its nodes
+#: (otherwise by the careful quadrature, :func:`ldpend._quadrature.careful_batch`).  0.5 until
+#: issue 3's session 14: the plain rule's error on a panel near the threshold does not cancel
+#: between a point and its neighbours 1e-4 away, which fall on different sides of it, and R and S
+#: (differences between neighbours' LDs) of some regular orbits came out beyond a factor 2 of
+#: converged (2 of the 196 SALI-regular orbits of ``benchmarks/fast_ld.py --part classification``'s
+#: four ``REGULAR_LEVELS``, its ``kappa_0.5`` column: R 2.34 and 3.43).  With 0.7 all 196 come
+#: within 1.17, the LD of the benchmark's 32 regular orbits within 2.9e-9 of converged instead of
+#: 8.1e-9 (``--part settings``), for 6.2-6.9 % more time (``--part cost``, its ``fast_kappa0.5`` column).
+KAPPA = 0.7
 #: Skip the quadrature (the LD comes out 0): only for benchmarks/fast_ld.py's split of the cost.
 _SKIP_QUADRATURE = False
 #: False: ignore ``pilot_of`` (every state on its own pilot): only for benchmarks/fast_ld.py's comparison.
@@ -426,9 +436,9 @@ def _momentum_scale(peak):
     relative above it; with ``|p|`` in the hundreds the relative control loosens the absolute
     accuracy of ``cos θ``, ``sin θ`` (which stay within 1) by as much: the one regular orbit of
     ``benchmarks/fast_ld.py``'s HOLDOUT whose LD missed 1e-8 at rtol 1e-8 (2.1e-8; α = σ = 16,
-    |p1| up to 163) comes within 3.3e-10 when the momenta are integrated as ``q = p / P``
-    (``P = 128``; all 32 regular orbits of POINTS and HOLDOUT within 8.1e-9, for 3.3 % more Taylor
-    steps).  A scale above the momenta loosens the control of ``p`` itself (``P`` times ``tol`` on
+    |p1| up to 163) comes within 3.3e-10 (4.9e-10 with session 14's :data:`KAPPA`) when the momenta are integrated as ``q = p / P``
+    (``P = 128``; all 32 regular orbits of POINTS and HOLDOUT within 8.1e-9, 2.9e-9 since session 14's
+    :data:`KAPPA`, for 3.3 % more Taylor steps).  A scale above the momenta loosens the control of ``p`` itself (``P`` times ``tol`` on
     ``p``) and costs accuracy on orbits with small momenta, hence a power of two *below* the peak
     (exact in binary: ``p = P q`` adds no rounding).  Issue 3, session 13.
     """
@@ -874,8 +884,9 @@ def reference_ld(pend, states, tau=700.0, p=0.5):
     """Converged LDs: the fast mode at tol 1e-15 with a fine quadrature (:data:`REFERENCE_QUADRATURE`).
 
     How we know it converged: a second reference (tol 1e-14, panels of two steps, 8 nodes) agrees
-    with it to 4.8e-12 or better on the 16 regular orbits of ``benchmarks/fast_ld.py`` (3.8e-12 on
-    its 16 HOLDOUT orbits; 5.6e-11 on session 11's machine), and the paper's mode at rtol 1e-13
+    with it to 1.3e-11 or better on the 16 regular orbits of ``benchmarks/fast_ld.py`` (9.0e-12 on
+    its 16 HOLDOUT orbits; 4.8e-12 and 3.8e-12 before issue 3's session 14 moved :data:`KAPPA`,
+    5.6e-11 on session 11's machine), and the paper's mode at rtol 1e-13
     (another integrator, another quadrature) to 1e-7 (``benchmarks/results/fast_ld_accuracy.txt``);
     without the momentum scaling (before issue 3's session 13) the α = σ = 16 orbit of HOLDOUT, the
     one the scaling is for, comes out within 4e-15 of it.  Chaotic orbits
