@@ -727,9 +727,9 @@ def kappa(value):
         fast.KAPPA = old
 
 
-def indicator_factors(pend, energy, pts, conv, **kw):
-    """Per indicator, ``exp|log(value / converged)|`` of the points ``pts`` (``conv``: converged values)."""
-    res = L.chaos_indicators(pend, energy, pts[:, 0], pts[:, 1], **kw)
+def indicator_factors(res, conv):
+    """Per indicator, ``exp|log(value / converged)|``: ``res`` and ``conv`` are ``chaos_indicators``
+    tables of the same points (``conv``: the converged values)."""
     return {k: np.exp(np.abs(np.log(res[k].to_numpy() / conv[k].to_numpy()))) for k in INDICATORS}
 
 
@@ -754,14 +754,14 @@ def regular_orbits(n=100, seed=21, t_final=5000.0):
         parts = []
         for m, kw in variants.items():
             with kappa(0.5) if m == "kappa_0.5" else contextlib.nullcontext():
-                f = indicator_factors(pend, energy, reg, conv, **kw)
+                f = indicator_factors(L.chaos_indicators(pend, energy, reg[:, 0], reg[:, 1], **kw), conv)
             worst = np.maximum.reduce([f[k] for k in INDICATORS])
             beyond = np.flatnonzero(worst > 2)
             total[m] += beyond.size
             text = f"{m}: " + ", ".join(f"{k} {f[k].max():.3g}" for k in INDICATORS) + f"; {beyond.size} beyond 2"
             if m != "paper" and beyond.size:
-                text += " (" + ", ".join(f"({reg[i, 0]:.4f}, {reg[i, 1]:.4f}): " + "/".join(f"{f[k][i]:.2f}" for k in INDICATORS)
-                                         for i in beyond) + ")"
+                text += " (" + ", ".join(f"({reg[i, 0]:.4f}, {reg[i, 1]:.4f}): "
+                                         + "/".join(f"{f[k][i]:.2f}" for k in INDICATORS) for i in beyond) + ")"
             parts.append(text)
         lines.append(f"alpha = {alpha:g}, sigma = {sigma:g}, H0 = {energy:g}: {len(reg)} regular; worst factor "
                      + "; ".join(parts) + "\n")
@@ -798,7 +798,7 @@ def part_classification(n_class):
             conv = L.chaos_indicators(pend, energy, pts[reg, 0], pts[reg, 1], mode="fast", rtol=1e-12, atol=1e-12)
         parts = []
         for m in res:
-            factor = {k: np.exp(np.abs(np.log(res[m][k].to_numpy()[reg] / conv[k].to_numpy()))) for k in INDICATORS}
+            factor = indicator_factors(res[m][reg], conv)
             parts.append(f"{m}: " + ", ".join(f"{k} worst {f.max():.3g}, {int((f > 2).sum())} beyond 2" for k, f in factor.items()))
         lines.append(f"indicators of the {int(reg.sum())} regular orbits (SALI) / converged (fast mode, tol 1e-12, "
                      f"quadrature {REF2}): " + "; ".join(parts) + "\n")

@@ -107,7 +107,8 @@ PILOT_TIME = 10.0
 #: converged (2 of the 196 SALI-regular orbits of ``benchmarks/fast_ld.py --part classification``'s
 #: four ``REGULAR_LEVELS``, its ``kappa_0.5`` column: R 2.34 and 3.43).  With 0.7 all 196 come
 #: within 1.17, the LD of the benchmark's 32 regular orbits within 2.9e-9 of converged instead of
-#: 8.1e-9 (``--part settings``), for 6.2-6.9 % more time (``--part cost``, its ``fast_kappa0.5`` column).
+#: 8.1e-9 (``--part settings``), for 6.2-6.9 % more time (``--part cost``, its ``fast_kappa0.5``
+#: column).
 KAPPA = 0.7
 #: Skip the quadrature (the LD comes out 0): only for benchmarks/fast_ld.py's split of the cost.
 _SKIP_QUADRATURE = False
@@ -436,11 +437,12 @@ def _momentum_scale(peak):
     relative above it; with ``|p|`` in the hundreds the relative control loosens the absolute
     accuracy of ``cos θ``, ``sin θ`` (which stay within 1) by as much: the one regular orbit of
     ``benchmarks/fast_ld.py``'s HOLDOUT whose LD missed 1e-8 at rtol 1e-8 (2.1e-8; α = σ = 16,
-    |p1| up to 163) comes within 3.3e-10 (4.9e-10 with session 14's :data:`KAPPA`) when the momenta are integrated as ``q = p / P``
-    (``P = 128``; all 32 regular orbits of POINTS and HOLDOUT within 8.1e-9, 2.9e-9 since session 14's
-    :data:`KAPPA`, for 3.3 % more Taylor steps).  A scale above the momenta loosens the control of ``p`` itself (``P`` times ``tol`` on
-    ``p``) and costs accuracy on orbits with small momenta, hence a power of two *below* the peak
-    (exact in binary: ``p = P q`` adds no rounding).  Issue 3, session 13.
+    |p1| up to 163) comes within 3.3e-10 (4.9e-10 with session 14's :data:`KAPPA`) when the
+    momenta are integrated as ``q = p / P`` (``P = 128``; all 32 regular orbits of POINTS and
+    HOLDOUT within 8.1e-9, 2.9e-9 with session 14's :data:`KAPPA`, for 3.3 % more Taylor steps).
+    A scale above the momenta loosens the control of ``p`` itself (``P`` times ``tol`` on ``p``)
+    and costs accuracy on orbits with small momenta, hence a power of two *below* the peak (exact
+    in binary: ``p = P q`` adds no rounding).  Issue 3, session 13.
     """
     if not (peak >= 1.0 and math.isfinite(peak)):
         return 1.0
