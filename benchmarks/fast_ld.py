@@ -71,6 +71,7 @@ import math
 import platform
 import time
 from pathlib import Path
+from unittest import mock
 
 import numba
 import numpy as np
@@ -179,6 +180,12 @@ def indicators(mode, rtol, quad=None, points=POINTS, scaling=True):
     return pd.concat(frames, ignore_index=True)
 
 
+def indicator_factors(res, conv):
+    """Per indicator, ``exp|log(value / converged)|``: ``res`` and ``conv`` are ``chaos_indicators``
+    tables of the same points (``conv``: the converged values)."""
+    return {k: np.exp(np.abs(np.log(res[k].to_numpy() / conv[k].to_numpy()))) for k in INDICATORS}
+
+
 def sali_labels(points=POINTS):
     out = []
     for (alpha, sigma, energy), g in groups(points):
@@ -212,11 +219,8 @@ def part_accuracy():
             ("fast", TOL11): indicators("fast", TOL11),  # Taylor order 11
             ("paper", 1e-10): indicators("paper", 1e-10), ("fast", 1e-10): indicators("fast", 1e-10)}
     unscaled = indicators("fast", 1e-8, scaling=False)  # without the momentum scaling (before session 13)
-    fast._SHARED_PILOTS = False  # every neighbour on its own pilot (before session 13)
-    try:
+    with mock.patch.object(fast, "_SHARED_PILOTS", False):  # every neighbour on its own pilot (before session 13)
         own = indicators("fast", 1e-8)
-    finally:
-        fast._SHARED_PILOTS = True
     rows = []
     for i in range(len(POINTS)):
         r = {"point": f"s={POINTS[i][1]:g} H0={POINTS[i][2]:g} ({POINTS[i][3]}, {POINTS[i][4]})", "SALI": label[i],
@@ -255,7 +259,7 @@ def part_accuracy():
         worst = {k: np.exp(np.abs(np.log(q[f"{k}_{mode}"]))).max() for k in INDICATORS}
         lines.append(f"worst factor from the reference, {mode}: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()) + "\n")
     for name, df in (("fast8_unscaled", unscaled), ("fast8_own_pilots", own)):
-        worst = {k: np.exp(np.abs(np.log(df[k][reg] / ref[k][reg]))).max() for k in INDICATORS}
+        worst = {k: f.max() for k, f in indicator_factors(df[reg], ref[reg]).items()}
         changed = {k: int((df[k][reg] != runs[("fast", 1e-8)][k][reg]).sum()) for k in INDICATORS}
         lines.append(f"worst factor from the reference, {name}: " + ", ".join(f"{k} {v:.3g}" for k, v in worst.items())
                      + f" (regular orbits whose value differs from fast8: {changed})\n")
@@ -392,31 +396,26 @@ def interleaved_best(fns, repeat=3):
     return best
 
 
-@contextlib.contextmanager
 def without_quadrature():
-    """The fast mode without its quadrature (``fast._SKIP_QUADRATURE``, on either loop).
+    """The fast mode without its quadrature (``fast._SKIP_QUADRATURE``, on either loop; a context
+    manager).
 
     What is left is the Taylor integration with the dense output at the quadrature nodes and the
     code around it: the fast mode's cost minus its quadrature.
     """
-    fast._SKIP_QUADRATURE = True
-    try:
-        yield
-    finally:
-        fast._SKIP_QUADRATURE = False
+    return mock.patch.object(fast, "_SKIP_QUADRATURE", True)
 
 
-@contextlib.contextmanager
 def generic_kernel():
     """The fast mode with the kernel for any resolution (``fast._run_batch``) in place of the one
-    compiled for the default resolution's sizes (``fast._run_batch_6_8``): what the constant sizes
-    save (the two give the same LDs bit for bit, ``tests/test_heyoka_step.py``)."""
-    saved = fast._kernel_for
-    fast._kernel_for = lambda n_nodes, n_jacobi: fast._run_batch
-    try:
-        yield
-    finally:
-        fast._kernel_for = saved
+    compiled for the default resolution's sizes (``fast._run_batch_6_8``; a context manager): what
+    the constant sizes save (the two give the same LDs bit for bit, ``tests/test_heyoka_step.py``)."""
+    return mock.patch.object(fast, "_kernel_for", lambda n_nodes, n_jacobi: fast._run_batch)
+
+
+def kappa(value):
+    """The fast mode with its plain/careful switch ``fast.KAPPA`` at ``value`` (a context manager)."""
+    return mock.patch.object(fast, "KAPPA", value)
 
 
 def part_cost():
@@ -714,23 +713,6 @@ def pilot_mismatch(alpha, sigma, energy, n, seed=1):
 #: crosses its threshold at 2556) with converged ones, for each mode and for the fast mode with the
 #: plain/careful switch of before session 14 (``kappa_0.5``: ``fast.KAPPA = 0.5``).
 REGULAR_LEVELS = [(1.0, 8.0, 20.0), (1.0, 1.0, 20.0), (1.0, 8.0, 100.0), (1.0, 8.0, -5.0)]
-
-
-@contextlib.contextmanager
-def kappa(value):
-    """Temporarily set the fast mode's plain/careful switch ``fast.KAPPA``."""
-    old = fast.KAPPA
-    fast.KAPPA = value
-    try:
-        yield
-    finally:
-        fast.KAPPA = old
-
-
-def indicator_factors(res, conv):
-    """Per indicator, ``exp|log(value / converged)|``: ``res`` and ``conv`` are ``chaos_indicators``
-    tables of the same points (``conv``: the converged values)."""
-    return {k: np.exp(np.abs(np.log(res[k].to_numpy() / conv[k].to_numpy()))) for k in INDICATORS}
 
 
 def regular_orbits(n=100, seed=21, t_final=5000.0):

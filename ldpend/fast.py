@@ -91,7 +91,7 @@ PANEL_STEPS = 4.0
 #: cut the quadrature's with 4 steps from 8.6e-9 to 2.5e-9: at 1e-8 the quadrature's error is
 #: still a little the larger and the total within 2.9e-9 on all 32, where 3.5 steps (quadrature
 #: 6.8e-10) would cost 4 % more.  Order 13 had panels of 3 steps until session 14; since then 3.5
-#: steps keep its quadrature's error (6.0e-10) below the integration's (1.5e-9) for 4 % less time.
+#: steps keep its quadrature's error (6.0e-10) below the integration's (1.5e-9) for 5 % less time.
 RESOLUTION = ((11, 5.0, 6, 8), (12, PANEL_STEPS, N_NODES, N_JACOBI), (13, 3.5, 6, 8), (10**9, 2.0, 8, 8))
 _override = {}  # set by quadrature()
 _scaling = {"enabled": True}  # set by momentum_scaling()

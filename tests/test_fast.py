@@ -448,7 +448,7 @@ def test_neighbours_share_the_centres_pilot():
             fast.integrate_ld_fast(pend, states, 700.0, 0.5, 1e-8, pilot_of=bad)
 
 
-def test_neighbours_fall_on_one_side_of_the_plain_careful_switch():
+def test_neighbours_fall_on_one_side_of_the_plain_careful_switch(monkeypatch):
     """A regular orbit (alpha = 1, sigma = 8, H0 = 100; one of the SALI-regular orbits of
     benchmarks/fast_ld.py's REGULAR_LEVELS, rounded to 4 decimals) whose R and S came out beyond a
     factor 2 of converged until issue 3's session 14: on some panels the point and its neighbours
@@ -467,10 +467,7 @@ def test_neighbours_fall_on_one_side_of_the_plain_careful_switch():
     assert fast.KAPPA == 0.7
     now = factors()
     assert max(now.values()) < 1.1
-    saved, fast.KAPPA = fast.KAPPA, 0.5
-    try:
-        before = factors()
-    finally:
-        fast.KAPPA = saved
+    monkeypatch.setattr(fast, "KAPPA", 0.5)
+    before = factors()
     assert before["R"] > 2 and before["S"] > 2
     assert before["D"] < 1.1 and before["C"] < 1.1
