@@ -35,6 +35,12 @@ cost
     session 11, when the tolerance 1e-8 moved to order 12; beside heyoka's floor at that
     tolerance) and 1e-10, and at 1e-8 with the kernel for any resolution (``fast_generic``:
     what compiling the quadrature for the default resolution's sizes saves).
+budget
+    Where the careful quadrature's time goes: the cost part's trajectories cut into the fast mode's
+    base panels, each component of the field on each panel sorted as the kernel sorts it (plain
+    rule, or careful quadrature: with a sign change among the nodes, with a zero or a minimum of
+    |f| found by the scan of the margins and the nodes, or with nothing), each kind's careful quadrature timed (one thread), against the time the
+    target fast/floor <= 1.5 leaves for all of the LD's work: half of heyoka's bare flow.
 settings
     The quadrature's resolution (panel width in Taylor steps, Gauss--Legendre nodes, Jacobi
     nodes; ``ldpend.fast.quadrature``) against its cost per point and the LD error of the
@@ -58,7 +64,7 @@ scale
     the two cores): the ratio of today's timings to the stored ones, and whether the points come out
     bitwise the same.
 
-Usage:  python benchmarks/fast_ld.py [--part accuracy|holdout|cost|settings|classification|scale|all] [--n-class 500]
+Usage:  python benchmarks/fast_ld.py [--part accuracy|holdout|cost|budget|settings|classification|scale|all] [--n-class 500]
 Results: benchmarks/results/fast_ld_<part>.txt (and fast_ld_classification.png).
 No wall-clock time is asserted anywhere: this script only prints.
 """
@@ -817,6 +823,169 @@ def part_classification(n_class):
     write("classification", lines)
 
 
+@numba.njit(error_model="numpy")
+def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa):
+    """The field's components on each panel of one trajectory (``st``: the states at the nodes,
+    (n_panels * n_nodes, 6, 1)), as the kernel's ``fast._panels_sized`` sorts them: the number
+    that take the plain rule, and the Hermite data (values, then derivatives d/dx) of the others
+    with a flag for a sign change among the nodes."""
+    fv = np.empty((4, n_nodes, 1))
+    dfv = np.empty((4, n_nodes, 1))
+    datas = np.empty((4 * n_panels, 2 * n_nodes))
+    sign = np.zeros(4 * n_panels, dtype=np.bool_)
+    nc = 0
+    plain = 0
+    for k in range(n_panels):
+        fast._node_fields(st, k * n_nodes, n_nodes, alpha, beta, np.array([half]), fv, dfv)
+        for i in range(4):
+            lo = np.inf
+            hi = 0.0
+            pos = False
+            neg = False
+            for m in range(n_nodes):
+                a = fv[i, m, 0]
+                pos = pos or a > 0.0
+                neg = neg or a < 0.0
+                lo = min(lo, abs(a))
+                hi = max(hi, abs(a))
+            if (pos and neg) or lo < kappa * hi:
+                for m in range(n_nodes):
+                    datas[nc, m] = fv[i, m, 0]
+                    datas[nc, n_nodes + m] = dfv[i, m, 0]
+                sign[nc] = pos and neg
+                nc += 1
+            else:
+                plain += 1
+    return plain, datas[:nc], sign[:nc]
+
+
+@numba.njit(error_model="numpy")
+def _careful_all(minv_t, datas, xn, tx, tw, p, ws, chunk, items):
+    """``ldpend._quadrature.careful_batch`` on ``datas`` in batches of ``chunk`` (compiled for
+    constant sizes at 6 nodes and 8-node Jacobi rules, as the kernel ``fast._panels_6_8``); each
+    interpolant's item count (the workspace's ``n_items``: the zeros and minima of |P| its scan
+    found) goes to ``items``."""
+    constant = xn.size == 6 and datas.shape[1] == 12 and tx.shape[1] == 8
+    for c0 in range(0, datas.shape[0], chunk):
+        nc = min(chunk, datas.shape[0] - c0)
+        if constant:
+            fast._q.careful_sized(minv_t, datas[c0:c0 + nc], nc, xn, tx, tw, p, ws, 6, 12, 8)
+        else:
+            fast._q.careful_batch(minv_t, datas[c0:c0 + nc], nc, xn, tx, tw, p, ws)
+        items[c0:c0 + nc] = ws[4][:nc]
+
+
+@numba.njit(error_model="numpy")
+def _careful_seconds(minv_t, datas, xn, tx, tw, p, ws, chunk, items, block):
+    """The time :func:`_careful_all` takes on ``datas``, each ``block`` of them (a few hundred:
+    within the caches, as the kernel's, which it has just computed) timed on its second run."""
+    seconds = 0.0
+    for b0 in range(0, datas.shape[0], block):
+        d = datas[b0:b0 + block]
+        it = items[b0:b0 + block]
+        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it)
+        with numba.objmode(t0="f8"):
+            t0 = time.perf_counter()
+        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it)
+        with numba.objmode(t1="f8"):
+            t1 = time.perf_counter()
+        seconds += t1 - t0
+    return seconds
+
+
+def part_budget():
+    """Where the quadrature's time goes, by kind of panel component, against what the target
+    fast/floor <= 1.5 leaves for all of the LD's work (half the bare flow's time)."""
+    import heyoka as hy
+
+    from ldpend import _quadrature as Q
+
+    numba.set_num_threads(1)
+    rtol = 1e-8
+    lines = [header("The careful quadrature's cost by kind of component, one thread, rtol = atol = 1e-8")]
+    panel_steps, n_nodes, n_jacobi = fast.resolution(rtol)
+    xn, wn, _, hinv, tx, tw = Q.rules(n_nodes, n_jacobi, 0.5)
+    chunk = 4 * fast.BATCH  # the kernel's careful batches: the components of one panel of every lane
+    ws = Q.workspace(chunk, 2 * n_nodes, n_nodes, n_jacobi)
+    datas, signs, items = [], [], []
+    plain = total = 0
+    floor_s = fast_s = 0.0
+    warm_up(("fast",))
+    n_points = 0
+    for (alpha, sigma, energy), g in groups():
+        pend = L.DoublePendulum(alpha, sigma)
+        parts = [five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)]
+        states = np.concatenate(parts)
+        first = np.cumsum([0] + [len(x) for x in parts[:-1]])
+        pilot_of = np.concatenate([np.full(len(x), f) for x, f in zip(parts, first)])
+        # the bare flow and the fast mode as the cost part times them, side by side
+        floor_g, fast_g = interleaved_best([lambda: heyoka_floor(pend, states, rtol),
+                                            lambda: _timed(integrate_ld, pend, states, "fast", rtol, pilot_of)])
+        floor_s += floor_g[0]
+        fast_s += fast_g[0]
+        for states in parts:
+            n_points += 1
+            steps, scales = fast.pilot(pend, states[:1], TAU, rtol)  # the centre's pilot, as chaos_indicators
+            n_panels, widths = fast._panel_grid(steps, TAU, min(TAU, fast.PILOT_TIME), panel_steps, fast.PANEL_QUANTUM)
+            n_pan, width, scale = int(n_panels[0]), float(widths[0]), float(scales[0])
+            grid = (np.arange(n_pan)[:, None] * width + 0.5 * width * (xn[None, :] + 1.0)).ravel()
+            for s in states:
+                y0 = [math.cos(s[0]), math.sin(s[0]), math.cos(s[1]), math.sin(s[1]), s[2] / scale, s[3] / scale]
+                ta = hy.taylor_adaptive(fast._system(hy), y0, pars=[pend.alpha, pend.beta, scale],
+                                        tol=fast.heyoka_tolerance(rtol))
+                out = ta.propagate_grid(np.concatenate([[0.0], grid]))[-1][1:]
+                st = np.empty((grid.size, 6, 1))
+                st[:, :, 0] = out
+                st[:, 4:, 0] *= scale
+                n_plain, d, sg = _panel_components(st, n_pan, n_nodes, pend.alpha, pend.beta, 0.5 * width, fast.KAPPA)
+                it = np.empty(len(d), dtype=np.int64)
+                _careful_all(hinv, d, xn, tx, tw, 0.5, ws, chunk, it)
+                plain += n_plain
+                total += 4 * n_pan
+                datas.append(d)
+                signs.append(sg)
+                items.append(it)
+    datas, signs, items = np.concatenate(datas), np.concatenate(signs), np.concatenate(items)
+    floor_ms = 1e3 * floor_s / n_points
+    fast_ms = 1e3 * fast_s / n_points
+    kinds = [("a sign change among the nodes", signs),
+             ("no sign change, a zero or minimum in the scan", ~signs & (items > 0)),
+             ("no sign change, nothing in the scan (rule 0)", ~signs & (items <= 0))]
+    lines.append(f"{n_points} points (five trajectories each: the cost part's), base panels of {panel_steps:g} mean "
+                 f"Taylor steps (the pilot's; the kernel's sub-panels, fast.SPLIT, left out), {n_nodes} nodes, "
+                 f"{n_jacobi}-node Jacobi rules; states at the nodes by heyoka's propagate_grid\n")
+    lines.append(f"components of the field on panels: {total}; plain rule (min|f| >= {fast.KAPPA} max|f| on the "
+                 f"nodes) {plain} ({100 * plain / total:.1f} %); careful quadrature {len(datas)} "
+                 f"({100 * len(datas) / total:.1f} %)\n")
+    lines.append(f"{'careful component':48s} {'count':>8s} {'share':>7s} {'ns each':>8s} {'ms/point':>9s}\n")
+    careful_ms = sign_ms = sign_ns = 0.0
+    for name, sel in kinds:
+        d = np.ascontiguousarray(datas[sel])
+        it = np.empty(len(d), dtype=np.int64)
+        best = min(_careful_seconds(hinv, d, xn, tx, tw, 0.5, ws, chunk, it, 512) for _ in range(3))
+        ms = 1e3 * best / n_points
+        careful_ms += ms
+        if sel is signs:
+            sign_ms = ms
+            sign_ns = 1e9 * best / max(1, len(d))
+        lines.append(f"{name:48s} {len(d):8d} {100 * len(d) / total:6.1f}% {1e9 * best / max(1, len(d)):8.0f} "
+                     f"{ms:9.2f}\n")
+    lines.append(f"careful quadrature in all: {careful_ms:.2f} ms per point; heyoka's bare flow (the floor) "
+                 f"{floor_ms:.2f} ms per point, so fast/floor <= 1.5 leaves {0.5 * floor_ms:.2f} ms per point for "
+                 f"all of the LD's work (panels, node states, fields, plain and careful quadrature); the panels with "
+                 f"a sign change alone take {sign_ms:.2f} ({sign_ms / (0.5 * floor_ms):.2f} of it)\n")
+    lines.append(f"the fast mode takes {fast_ms:.2f} ms per point (fast/floor {fast_ms / floor_ms:.2f}): the LD's work "
+                 f"beside the bare flow is {fast_ms - floor_ms:.2f} ms, of which {fast_ms - floor_ms - sign_ms:.2f} besides "
+                 f"the sign changes' careful quadrature; with that quadrature twice as fast, the rest would have to fit in "
+                 f"{0.5 * floor_ms - 0.5 * sign_ms:.2f} ms for the target\n")
+    per_zero = 1e6 * floor_s / (5 * n_points) / (signs.sum() / (5 * n_points))
+    lines.append(f"per trajectory {signs.sum() / (5 * n_points):.0f} panel components with a sign change (about one "
+                 f"per zero of a component of the field); per such component the bare flow takes {per_zero:.2f} us, "
+                 f"the target leaves {0.5 * per_zero:.2f} us per zero for all of the LD's work, and the careful "
+                 f"quadrature of a component with a sign change alone takes {1e-3 * sign_ns:.2f} us\n")
+    write("budget", lines)
+
+
 def write(part, lines):
     RESULTS.mkdir(exist_ok=True)
     text = "".join(lines)
@@ -826,7 +995,8 @@ def write(part, lines):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["accuracy", "holdout", "cost", "settings", "classification", "scale", "all"],
+    ap.add_argument("--part", choices=["accuracy", "holdout", "cost", "budget", "settings", "classification", "scale",
+                                       "all"],
                     default="all")
     ap.add_argument("--n-class", type=int, default=500, help="points per ensemble of the classification part")
     args = ap.parse_args()
@@ -836,6 +1006,8 @@ def main():
         part_holdout()
     if args.part in ("cost", "all"):
         part_cost()
+    if args.part in ("budget", "all"):
+        part_budget()
     if args.part in ("settings", "all"):
         part_settings()
     if args.part in ("classification", "all"):

@@ -11,6 +11,13 @@ issue #1833).  Here the cache's freshness stamp of every function of a registere
 digest of *all* the package's ``.py`` files, so any edit recompiles every kernel once, and a
 stale cache is never loaded.
 
+The stamp also holds the numba settings that change the compiled code without reaching numba's
+own cache key (:data:`CODEGEN_SETTINGS`: the optimisation level, the vectorizers, debug info,
+profiling, bounds checks; numba issue #10821): otherwise a kernel compiled once under, say,
+``NUMBA_ENABLE_PROFILING=1`` (for ``perf``) is loaded by every later run without it.  That
+happened in issue 3's session 15: ``python benchmarks/fast_ld.py --part budget`` timed the fast
+mode at 56 ms per point instead of 49 until the cache was cleared.
+
 The locators subclass numba's own (in-tree ``__pycache__``, ``NUMBA_CACHE_DIR``, user-wide),
 so the cache lives where numba would put it; only the stamp differs.  ``CacheImpl`` and the
 locator classes are numba internals (older releases spell them with a leading underscore; both
@@ -23,7 +30,12 @@ from __future__ import annotations
 import hashlib
 import os
 
-__all__ = ["register", "package_digest"]
+__all__ = ["register", "package_digest", "codegen_settings", "CODEGEN_SETTINGS"]
+
+#: Attributes of ``numba.core.config`` that change the machine code numba generates but are not
+#: part of its cache key (the CPU name and features are).
+CODEGEN_SETTINGS = ("OPT", "LOOP_VECTORIZE", "SLP_VECTORIZE", "DEBUGINFO_DEFAULT", "ENABLE_PROFILING", "BOUNDSCHECK",
+                    "DISABLE_INTEL_SVML")
 
 #: Registered package directories (absolute, real paths) and the digest of their sources.
 _DIGESTS: dict[str, str] = {}
@@ -44,6 +56,14 @@ def package_digest(package_dir: str) -> str:
     return h.hexdigest()
 
 
+def codegen_settings() -> tuple:
+    """``(name, str(value))`` of each of :data:`CODEGEN_SETTINGS` in this process (None where this
+    numba has no such setting)."""
+    from numba.core import config
+
+    return tuple((name, str(getattr(config, name, None))) for name in CODEGEN_SETTINGS)
+
+
 def _package_of(py_file: str):
     path = os.path.realpath(py_file)
     for d in _DIGESTS:
@@ -53,10 +73,11 @@ def _package_of(py_file: str):
 
 
 class _PackageStamp:
-    """Mixin: the source stamp is the package digest; only for files of a registered package."""
+    """Mixin: the source stamp is the package digest and the code-generation settings; only for
+    files of a registered package."""
 
     def get_source_stamp(self):
-        return ("package-digest", _DIGESTS[_package_of(self._py_file)])
+        return ("package-digest", _DIGESTS[_package_of(self._py_file)], codegen_settings())
 
     @classmethod
     def from_function(cls, py_func, py_file):
