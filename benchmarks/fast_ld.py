@@ -374,6 +374,18 @@ def five_states(pend, energy, theta1, p1):
     return np.concatenate([np.atleast_2d(c), nb_states[valid]])
 
 
+def cost_groups():
+    """Per (alpha, sigma, H0) of ``POINTS``: the pendulum, the points' rows, the five states of each
+    point (:func:`five_states`), all of them in one array, and ``pilot_of``: each neighbour on its
+    centre's pilot, as ``chaos_indicators`` runs the fast mode (the cost and budget parts)."""
+    for (alpha, sigma, energy), g in groups():
+        pend = L.DoublePendulum(alpha, sigma)
+        parts = [five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)]
+        first = np.cumsum([0] + [len(x) for x in parts[:-1]])
+        pilot_of = np.concatenate([np.full(len(x), f) for x, f in zip(parts, first)])
+        yield (alpha, sigma, energy), pend, g, parts, np.concatenate(parts), pilot_of
+
+
 def warm_up(modes):
     """One point's indicators in each of ``modes``, before anything is timed: numba compiles the
     kernels, or loads them from its disk cache, outside the timings (after an edit of ldpend the
@@ -431,13 +443,7 @@ def part_cost():
     rows = []
     digits = {"paper": [], "fast": []}
     warm_up(("fast", "paper"))
-    for (alpha, sigma, energy), g in groups():
-        pend = L.DoublePendulum(alpha, sigma)
-        parts = [five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)]
-        states = np.concatenate(parts)
-        # the fast mode as chaos_indicators runs it: each neighbour on its centre's pilot
-        first = np.cumsum([0] + [len(x) for x in parts[:-1]])
-        pilot_of = np.concatenate([np.full(len(x), f) for x, f in zip(parts, first)])
+    for (alpha, sigma, energy), pend, g, parts, states, pilot_of in cost_groups():
         npts = len(g)
         def fast_variant(rtol_, dense_only=False, generic=False, scaling=True, kappa_=None):
             def run():
@@ -826,9 +832,10 @@ def part_classification(n_class):
 @numba.njit(error_model="numpy")
 def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa):
     """The field's components on each panel of one trajectory (``st``: the states at the nodes,
-    (n_panels * n_nodes, 6, 1)), as the kernel's ``fast._panels_sized`` sorts them: the number
-    that take the plain rule, and the Hermite data (values, then derivatives d/dx) of the others
-    with a flag for a sign change among the nodes."""
+    (n_panels * n_nodes, 6, 1)), as the kernel's ``fast._panels_sized`` sorts them (its test,
+    written again here: the kernel keeps it inline): the number that take the plain rule, and the
+    Hermite data (values, then derivatives d/dx) of the others with a flag for a sign change
+    among the nodes."""
     fv = np.empty((4, n_nodes, 1))
     dfv = np.empty((4, n_nodes, 1))
     datas = np.empty((4 * n_panels, 2 * n_nodes))
@@ -912,12 +919,7 @@ def part_budget():
     floor_s = fast_s = 0.0
     warm_up(("fast",))
     n_points = 0
-    for (alpha, sigma, energy), g in groups():
-        pend = L.DoublePendulum(alpha, sigma)
-        parts = [five_states(pend, energy, a, b) for a, b in zip(g.theta1, g.p1)]
-        states = np.concatenate(parts)
-        first = np.cumsum([0] + [len(x) for x in parts[:-1]])
-        pilot_of = np.concatenate([np.full(len(x), f) for x, f in zip(parts, first)])
+    for _, pend, _, parts, states, pilot_of in cost_groups():
         # the bare flow and the fast mode as the cost part times them, side by side
         floor_g, fast_g = interleaved_best([lambda: heyoka_floor(pend, states, rtol),
                                             lambda: _timed(integrate_ld, pend, states, "fast", rtol, pilot_of)])
