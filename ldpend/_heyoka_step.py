@@ -227,6 +227,13 @@ def _step(step_f, state, pars, thi, tlo, last_h, tc, h, limit, ok):
             ok[i] = False
 
 
+@nb.njit(cache=True, inline="always")
+def _raise_peak(peak, state, i, peak_from):
+    """``peak[i]`` raised to the largest ``|state[v, i]|``, ``v >= peak_from``."""
+    for v in range(peak_from, state.shape[0]):
+        peak[i] = max(peak[i], abs(state[v, i]))
+
+
 @nb.njit(cache=True, nogil=True)
 def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps, status, steps, peak=None,
                     peak_from=0):
@@ -249,8 +256,7 @@ def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps,
     for i in range(lanes):
         rem_hi[i] = _dadd(t_end[i], 0.0, -thi[i], -tlo[i])[0]
         if peak is not None:
-            for v in range(peak_from, state.shape[0]):
-                peak[i] = max(peak[i], abs(state[v, i]))
+            _raise_peak(peak, state, i, peak_from)
     it = 0
     while True:
         for i in range(lanes):
@@ -261,8 +267,7 @@ def propagate_until(step_f, t_end, state, pars, thi, tlo, last_h, tc, max_steps,
             if ok[i]:
                 steps[i] += h[i] != 0.0
                 if peak is not None:
-                    for v in range(peak_from, state.shape[0]):
-                        peak[i] = max(peak[i], abs(state[v, i]))
+                    _raise_peak(peak, state, i, peak_from)
             if h[i] == rem_hi[i] or not ok[i]:
                 rem_hi[i] = 0.0
                 done += 1

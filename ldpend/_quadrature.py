@@ -349,10 +349,17 @@ def _reach(ev, ne, x, left, skip_zero_at_x):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+def _ch(fa, da, fb, db, h):
+    """``c h``, ``c`` the coefficient of s (1 - s) in the derivative of the cubic Hermite
+    interpolant of (fa, da, fb, db) on an interval of width ``h`` (:func:`_hidden_pair`)."""
+    return 6.0 * (fb - fa) - 3.0 * (da + db) * h
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _s_shape_possible(fa, da, fb, db, h):
     """:func:`_hidden_pair`'s first test on a scan interval of width ``h`` (no division: it runs
     on every interval): P' keeps its sign at both ends, but the cubic's derivative may not."""
-    ch = 6.0 * (fb - fa) - 3.0 * (da + db) * h  # c h
+    ch = _ch(fa, da, fb, db, h)
     return (da * db > 0.0) & (ch * da < 0.0) & (abs(db - da) * h < abs(ch))
 
 
@@ -371,7 +378,7 @@ def _hidden_pair(xa, fa, da, xb, fb, db):
     # one branch, rarely taken, and no division before it (the test runs on every scan interval)
     if not _s_shape_possible(fa, da, fb, db, h):
         return np.nan
-    c = (6.0 * (fb - fa) - 3.0 * (da + db) * h) / h
+    c = _ch(fa, da, fb, db, h) / h
     s = 0.5 + 0.5 * (db - da) / c
     qs = da + (db - da) * s + c * s * (1.0 - s)
     if (qs > 0.0) == (da > 0.0):

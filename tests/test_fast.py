@@ -290,7 +290,7 @@ def test_default_quadrature_is_converged(references):
         assert abs(ld / ref - 1) < bound
 
 
-def test_panels_follow_the_step_size():
+def test_panels_follow_the_step_size(monkeypatch):
     """An orbit whose Taylor step varies 14-fold along it (alpha = 2, sigma = 1/4; one of
     benchmarks/fast_ld.py's HOLDOUT): with base panels of 4 *mean* steps alone, the LD misses the
     converged one by 3.9e-7 at tol 1e-8 and 1.0e-7 at 2e-9 (panels of 15 steps in the fast phases);
@@ -302,11 +302,8 @@ def test_panels_follow_the_step_size():
     for tol in (1e-8, 2e-9):
         ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
         assert abs(ld / ref - 1) < 5e-9
-    saved, fast.SPLIT = fast.SPLIT, 1e9  # no cut: the old panels
-    try:
-        coarse = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-8, atol=1e-8)[0]
-    finally:
-        fast.SPLIT = saved
+    monkeypatch.setattr(fast, "SPLIT", 1e9)  # no cut: the old panels
+    coarse = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-8, atol=1e-8)[0]
     assert abs(coarse / ref - 1) > 1e-7
 
 
