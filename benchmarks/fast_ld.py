@@ -39,8 +39,9 @@ budget
     Where the careful quadrature's time goes: the cost part's trajectories cut into the fast mode's
     base panels, each component of the field on each panel sorted as the kernel sorts it (plain
     rule, or careful quadrature: with a sign change among the nodes, with a zero or a minimum of
-    |f| found by the scan of the margins and the nodes, or with nothing), each kind's careful quadrature timed (one thread), against the time the
-    target fast/floor <= 1.5 leaves for all of the LD's work: half of heyoka's bare flow.
+    |f| found by the scan of the margins and the nodes, or with nothing), each kind's careful
+    quadrature timed (one thread), against the time the target fast/floor <= 1.5 leaves for all
+    of the LD's work: half of heyoka's bare flow (timed beside the fast mode, as in the cost part).
 settings
     The quadrature's resolution (panel width in Taylor steps, Gauss--Legendre nodes, Jacobi
     nodes; ``ldpend.fast.quadrature``) against its cost per point and the LD error of the
@@ -918,20 +919,21 @@ def part_budget():
     plain = total = 0
     floor_s = fast_s = 0.0
     warm_up(("fast",))
-    n_points = 0
+    n_points = n_traj = 0
     for _, pend, _, parts, states, pilot_of in cost_groups():
         # the bare flow and the fast mode as the cost part times them, side by side
         floor_g, fast_g = interleaved_best([lambda: heyoka_floor(pend, states, rtol),
                                             lambda: _timed(integrate_ld, pend, states, "fast", rtol, pilot_of)])
         floor_s += floor_g[0]
         fast_s += fast_g[0]
-        for states in parts:
+        for five in parts:
             n_points += 1
-            steps, scales = fast.pilot(pend, states[:1], TAU, rtol)  # the centre's pilot, as chaos_indicators
+            n_traj += len(five)
+            steps, scales = fast.pilot(pend, five[:1], TAU, rtol)  # the centre's pilot, as chaos_indicators
             n_panels, widths = fast._panel_grid(steps, TAU, min(TAU, fast.PILOT_TIME), panel_steps, fast.PANEL_QUANTUM)
             n_pan, width, scale = int(n_panels[0]), float(widths[0]), float(scales[0])
             grid = (np.arange(n_pan)[:, None] * width + 0.5 * width * (xn[None, :] + 1.0)).ravel()
-            for s in states:
+            for s in five:
                 y0 = [math.cos(s[0]), math.sin(s[0]), math.cos(s[1]), math.sin(s[1]), s[2] / scale, s[3] / scale]
                 ta = hy.taylor_adaptive(fast._system(hy), y0, pars=[pend.alpha, pend.beta, scale],
                                         tol=fast.heyoka_tolerance(rtol))
@@ -952,8 +954,8 @@ def part_budget():
     fast_ms = 1e3 * fast_s / n_points
     kinds = [("a sign change among the nodes", signs),
              ("no sign change, a zero or minimum in the scan", ~signs & (items > 0)),
-             ("no sign change, nothing in the scan (rule 0)", ~signs & (items <= 0))]
-    lines.append(f"{n_points} points (five trajectories each: the cost part's), base panels of {panel_steps:g} mean "
+             ("no sign change, nothing in the scan (rule 0)", ~signs & (items == 0))]
+    lines.append(f"{n_points} points, {n_traj} trajectories (the cost part's), base panels of {panel_steps:g} mean "
                  f"Taylor steps (the pilot's; the kernel's sub-panels, fast.SPLIT, left out), {n_nodes} nodes, "
                  f"{n_jacobi}-node Jacobi rules; states at the nodes by heyoka's propagate_grid\n")
     lines.append(f"components of the field on panels: {total}; plain rule (min|f| >= {fast.KAPPA} max|f| on the "
@@ -980,8 +982,8 @@ def part_budget():
                  f"beside the bare flow is {fast_ms - floor_ms:.2f} ms, of which {fast_ms - floor_ms - sign_ms:.2f} besides "
                  f"the sign changes' careful quadrature; with that quadrature twice as fast, the rest would have to fit in "
                  f"{0.5 * floor_ms - 0.5 * sign_ms:.2f} ms for the target\n")
-    per_zero = 1e6 * floor_s / (5 * n_points) / (signs.sum() / (5 * n_points))
-    lines.append(f"per trajectory {signs.sum() / (5 * n_points):.0f} panel components with a sign change (about one "
+    per_zero = 1e6 * floor_s / signs.sum()  # the bare flow's time per sign-change component
+    lines.append(f"per trajectory {signs.sum() / n_traj:.0f} panel components with a sign change (about one "
                  f"per zero of a component of the field); per such component the bare flow takes {per_zero:.2f} us, "
                  f"the target leaves {0.5 * per_zero:.2f} us per zero for all of the LD's work, and the careful "
                  f"quadrature of a component with a sign change alone takes {1e-3 * sign_ns:.2f} us\n")
