@@ -834,15 +834,18 @@ def part_classification(n_class):
 def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa):
     """The field's components on each panel of one trajectory (``st``: the states at the nodes,
     (n_panels * n_nodes, 6, 1)), as the kernel's ``fast._panels_sized`` sorts them (its test,
-    written again here: the kernel keeps it inline): the number that take the plain rule, and the
+    written again here: the kernel keeps it inline): the number that take the plain rule, the
     Hermite data (values, then derivatives d/dx) of the others with a flag for a sign change
-    among the nodes."""
+    among the nodes, and the sign changes of each component along all the nodes in time order
+    (its zeros on the trajectory, as far as the nodes resolve them)."""
     fv = np.empty((4, n_nodes, 1))
     dfv = np.empty((4, n_nodes, 1))
     datas = np.empty((4 * n_panels, 2 * n_nodes))
     sign = np.zeros(4 * n_panels, dtype=np.bool_)
     nc = 0
     plain = 0
+    zeros = 0
+    last = np.zeros(4)
     for k in range(n_panels):
         fast._node_fields(st, k * n_nodes, n_nodes, alpha, beta, np.array([half]), fv, dfv)
         for i in range(4):
@@ -852,6 +855,8 @@ def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa):
             neg = False
             for m in range(n_nodes):
                 a = fv[i, m, 0]
+                zeros += a * last[i] < 0.0
+                last[i] = a if a != 0.0 else last[i]
                 pos = pos or a > 0.0
                 neg = neg or a < 0.0
                 lo = min(lo, abs(a))
@@ -864,7 +869,7 @@ def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa):
                 nc += 1
             else:
                 plain += 1
-    return plain, datas[:nc], sign[:nc]
+    return plain, datas[:nc], sign[:nc], zeros
 
 
 @numba.njit(error_model="numpy")
@@ -916,7 +921,7 @@ def part_budget():
     chunk = 4 * fast.BATCH  # the kernel's careful batches: the components of one panel of every lane
     ws = Q.workspace(chunk, 2 * n_nodes, n_nodes, n_jacobi)
     datas, signs, items = [], [], []
-    plain = total = 0
+    plain = total = zeros = 0
     floor_s = fast_s = 0.0
     warm_up(("fast",))
     n_points = n_traj = 0
@@ -941,10 +946,11 @@ def part_budget():
                 st = np.empty((grid.size, 6, 1))
                 st[:, :, 0] = out
                 st[:, 4:, 0] *= scale
-                n_plain, d, sg = _panel_components(st, n_pan, n_nodes, pend.alpha, pend.beta, 0.5 * width, fast.KAPPA)
+                n_plain, d, sg, n_zeros = _panel_components(st, n_pan, n_nodes, pend.alpha, pend.beta, 0.5 * width, fast.KAPPA)
                 it = np.empty(len(d), dtype=np.int64)
                 _careful_all(hinv, d, xn, tx, tw, 0.5, ws, chunk, it)
                 plain += n_plain
+                zeros += n_zeros
                 total += 4 * n_pan
                 datas.append(d)
                 signs.append(sg)
@@ -983,9 +989,10 @@ def part_budget():
                  f"the sign changes' careful quadrature; with that quadrature twice as fast, the rest would have to fit in "
                  f"{0.5 * floor_ms - 0.5 * sign_ms:.2f} ms for the target\n")
     per_zero = 1e6 * floor_s / signs.sum()  # the bare flow's time per sign-change component
-    lines.append(f"per trajectory {signs.sum() / n_traj:.0f} panel components with a sign change (about one "
-                 f"per zero of a component of the field); per such component the bare flow takes {per_zero:.2f} us, "
-                 f"the target leaves {0.5 * per_zero:.2f} us per zero for all of the LD's work, and the careful "
+    lines.append(f"per trajectory {signs.sum() / n_traj:.0f} panel components with a sign change, and "
+                 f"{zeros / n_traj:.0f} sign changes of the components along all the nodes in time order (their "
+                 f"zeros); per such panel component the bare flow takes {per_zero:.2f} us, "
+                 f"the target leaves {0.5 * per_zero:.2f} us for all of the LD's work, and the careful "
                  f"quadrature of a component with a sign change alone takes {1e-3 * sign_ns:.2f} us\n")
     write("budget", lines)
 
