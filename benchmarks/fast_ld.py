@@ -831,17 +831,22 @@ def part_classification(n_class):
 
 
 @numba.njit(error_model="numpy")
-def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa):
+def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa, lam):
     """The field's components on each panel of one trajectory (``st``: the states at the nodes,
     (n_panels * n_nodes, 6, 1)), as the kernel's ``fast._panels_sized`` sorts them (its test,
-    written again here: the kernel keeps it inline): the number that take the plain rule, the
-    Hermite data (values, then derivatives d/dx) of the others with a flag for a sign change
-    among the nodes, and the sign changes of each component along all the nodes in time order
-    (its zeros on the trajectory, as far as the nodes resolve them)."""
+    written again here: the kernel keeps it inline): the number that take the plain rule; the
+    node values and derivatives d/dx of those that take the Hermite rule (``fast._hermite_rule``),
+    as arrays (1, n_nodes, count) in that function's layout; the Hermite data (values, then
+    derivatives) of the others, for the careful quadrature, with a flag for a sign change among
+    the nodes; and the sign changes of each component along all the nodes in time order (its
+    zeros on the trajectory, as far as the nodes resolve them)."""
     fv = np.empty((4, n_nodes, 1))
     dfv = np.empty((4, n_nodes, 1))
     datas = np.empty((4 * n_panels, 2 * n_nodes))
     sign = np.zeros(4 * n_panels, dtype=np.bool_)
+    hf = np.empty((1, n_nodes, 4 * n_panels))
+    hd = np.empty((1, n_nodes, 4 * n_panels))
+    nh = 0
     nc = 0
     plain = 0
     zeros = 0
@@ -861,15 +866,41 @@ def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa):
                 neg = neg or a < 0.0
                 lo = min(lo, abs(a))
                 hi = max(hi, abs(a))
-            if (pos and neg) or lo < kappa * hi:
+            if (pos and neg) or lo < lam * hi:
                 for m in range(n_nodes):
                     datas[nc, m] = fv[i, m, 0]
                     datas[nc, n_nodes + m] = dfv[i, m, 0]
                 sign[nc] = pos and neg
                 nc += 1
+            elif lo < kappa * hi:
+                for m in range(n_nodes):
+                    hf[0, m, nh] = fv[i, m, 0]
+                    hd[0, m, nh] = dfv[i, m, 0]
+                nh += 1
             else:
                 plain += 1
-    return plain, datas[:nc], sign[:nc], zeros
+    return plain, hf[:, :, :nh], hd[:, :, :nh], datas[:nc], sign[:nc], zeros
+
+
+@numba.njit(error_model="numpy")
+def _hermite_seconds(hf, hd, n_nodes, hx, hw, p, hv, block):
+    """The time ``fast._hermite_rule`` takes on the components of ``hf``, ``hd``
+    (:func:`_panel_components`), each ``block`` of them timed on its second run, and the sum of
+    its results (so that the work is not optimised away)."""
+    seconds = 0.0
+    total = 0.0
+    n = hf.shape[2]
+    for b0 in range(0, n, block):
+        b1 = min(n, b0 + block)
+        for rep in range(2):
+            with numba.objmode(t0="f8"):
+                t0 = time.perf_counter()
+            for j in range(b0, b1):
+                total += fast._hermite_rule(hf, hd, 0, j, n_nodes, hx, hw, p, hv)
+            with numba.objmode(t1="f8"):
+                t1 = time.perf_counter()
+        seconds += t1 - t0
+    return seconds, total
 
 
 @numba.njit(error_model="numpy")
@@ -918,9 +949,11 @@ def part_budget():
     lines = [header("The careful quadrature's cost by kind of component, one thread, rtol = atol = 1e-8")]
     panel_steps, n_nodes, n_jacobi = fast.resolution(rtol)
     xn, wn, _, hinv, tx, tw = Q.rules(n_nodes, n_jacobi, 0.5)
+    hx, hw = Q.hermite_gauss(n_nodes)
+    hv = np.empty(2 * n_nodes)
     chunk = 4 * fast.BATCH  # the kernel's careful batches: the components of one panel of every lane
     ws = Q.workspace(chunk, 2 * n_nodes, n_nodes, n_jacobi)
-    datas, signs, items = [], [], []
+    datas, signs, items, hfs, hds = [], [], [], [], []
     plain = total = zeros = 0
     floor_s = fast_s = 0.0
     warm_up(("fast",))
@@ -946,7 +979,8 @@ def part_budget():
                 st = np.empty((grid.size, 6, 1))
                 st[:, :, 0] = out
                 st[:, 4:, 0] *= scale
-                n_plain, d, sg, n_zeros = _panel_components(st, n_pan, n_nodes, pend.alpha, pend.beta, 0.5 * width, fast.KAPPA)
+                n_plain, hf, hd, d, sg, n_zeros = _panel_components(st, n_pan, n_nodes, pend.alpha, pend.beta,
+                                                                    0.5 * width, fast.KAPPA, fast.KAPPA_HERMITE)
                 it = np.empty(len(d), dtype=np.int64)
                 _careful_all(hinv, d, xn, tx, tw, 0.5, ws, chunk, it)
                 plain += n_plain
@@ -954,8 +988,11 @@ def part_budget():
                 total += 4 * n_pan
                 datas.append(d)
                 signs.append(sg)
+                hfs.append(hf)
+                hds.append(hd)
                 items.append(it)
     datas, signs, items = np.concatenate(datas), np.concatenate(signs), np.concatenate(items)
+    hf, hd = np.concatenate(hfs, axis=2), np.concatenate(hds, axis=2)
     floor_ms = 1e3 * floor_s / n_points
     fast_ms = 1e3 * fast_s / n_points
     kinds = [("a sign change among the nodes", signs),
@@ -964,9 +1001,13 @@ def part_budget():
     lines.append(f"{n_points} points, {n_traj} trajectories (the cost part's), base panels of {panel_steps:g} mean "
                  f"Taylor steps (the pilot's; the kernel's sub-panels, fast.SPLIT, left out), {n_nodes} nodes, "
                  f"{n_jacobi}-node Jacobi rules; states at the nodes by heyoka's propagate_grid\n")
+    n_herm = hf.shape[2]
+    herm_s = min(_hermite_seconds(hf, hd, n_nodes, hx, hw, 0.5, hv, 512)[0] for _ in range(3))
     lines.append(f"components of the field on panels: {total}; plain rule (min|f| >= {fast.KAPPA} max|f| on the "
-                 f"nodes) {plain} ({100 * plain / total:.1f} %); careful quadrature {len(datas)} "
-                 f"({100 * len(datas) / total:.1f} %)\n")
+                 f"nodes) {plain} ({100 * plain / total:.1f} %); the Hermite rule (no sign change, min|f| >= "
+                 f"{fast.KAPPA_HERMITE} max|f|; fast._hermite_rule) {n_herm} ({100 * n_herm / total:.1f} %), "
+                 f"{1e9 * herm_s / max(1, n_herm):.0f} ns each, {1e3 * herm_s / n_points:.2f} ms per point; "
+                 f"careful quadrature {len(datas)} ({100 * len(datas) / total:.1f} %)\n")
     lines.append(f"{'careful component':48s} {'count':>8s} {'share':>7s} {'ns each':>8s} {'ms/point':>9s}\n")
     careful_ms = sign_ms = sign_ns = 0.0
     for name, sel in kinds:

@@ -6,8 +6,11 @@ on each panel the exact values of the four components of the vector field are kn
 
 * **Plain panels** (all node values of one sign and ``min|f| >= kappa max|f|``): the
   ``n``-point Gauss--Legendre rule on :math:`|f|^p`, which is analytic there.
+* **Hermite panels** (all node values of one sign, ``lam max|f| <= min|f| < kappa max|f|``): the
+  ``2n``-point Gauss--Legendre rule on :math:`|P|^p`, P the Hermite interpolant below, without
+  looking for zeros (:func:`hermite_gauss`).
 * **Careful panels** (a sign change among the nodes, or a node value much smaller than the
-  others: a zero of ``f`` inside or just outside the panel): ``f`` is replaced by its Hermite
+  others, ``min|f| < lam max|f|``: a zero of ``f`` inside or just outside the panel): ``f`` is replaced by its Hermite
   interpolating polynomial ``P`` through the node values and derivatives (degree ``2n - 1``,
   so its error falls as fast as the Gauss rule's), the real zeros
   of ``P`` in ``[-1 - eta, 1 + eta]`` are bracketed on the nodes and refined by the
@@ -96,6 +99,24 @@ def rules(n_nodes: int, n_jacobi: int, p: float):
         tx[k] = x
         tw[k] = w / ((1.0 - x) ** a * (1.0 + x) ** b)
     return xn, wn, vinv_t, hinv_t, tx, tw
+
+
+def hermite_gauss(n_nodes: int):
+    r"""The ``2 n_nodes``-point Gauss--Legendre rule on the Hermite interpolant of node data.
+
+    Returns ``(hx_t, hw)``: ``data @ hx_t`` are the values, at the ``2 n`` Gauss--Legendre nodes
+    ``y_m``, of the Hermite interpolant P (degree ``2n - 1``) through the values and derivatives
+    ``data = [f(x_1..n), f'(x_1..n)]`` at the ``n`` Gauss--Legendre nodes ``x`` (the layout of
+    :func:`careful_sized`'s ``datas``), so that :math:`\int_{-1}^1 |P|^p \approx \sum_m hw_m
+    |(data\,hx_t)_m|^p` without P's coefficients.  ``hx_t`` solves ``H^T hx_t = Y^T``, ``H`` the
+    Hermite conditions on the monomials (as in :func:`rules`), ``Y[m, k] = y_m^k``.
+    """
+    xn, _ = np.polynomial.legendre.leggauss(n_nodes)
+    y, hw = np.polynomial.legendre.leggauss(2 * n_nodes)
+    k = np.arange(2 * n_nodes)
+    herm = np.vstack([xn[:, None] ** k, k * xn[:, None] ** np.maximum(k - 1, 0)])
+    hx_t = np.linalg.solve(herm.T, (y[:, None] ** k).T)
+    return np.ascontiguousarray(hx_t), hw
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")

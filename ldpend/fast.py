@@ -110,6 +110,18 @@ PILOT_TIME = 10.0
 #: 8.1e-9 (``--part settings``), for 6.2-6.9 % more time (``--part cost``, its ``fast_kappa0.5``
 #: column).
 KAPPA = 0.7
+#: A component that fails the plain rule's test but keeps its sign on the nodes with
+#: min |f_i| >= KAPPA_HERMITE max |f_i| is integrated by the Gauss--Legendre rule of 2 ``n_nodes``
+#: points on its Hermite interpolant (:func:`ldpend._quadrature.hermite_gauss`: no search for zeros
+#: or near-zero minima); below it, by the careful quadrature.  Chosen in issue 3's session 16 on
+#: the cost part's 28 trajectories, integrated by heyoka at tolerance 1e-16 so that the node data
+#: are exact, cut into the fast mode's panels, each component's integral against a composite
+#: Gauss--Legendre reference (24 and 40 pieces of 10 nodes agreeing to 1e-13): on the 16 regular
+#: ones, the Hermite rule on the components with a ratio in [0.3, 0.7) moves each LD by at most
+#: 1.7e-11 from the careful quadrature's (the LDs' own quadrature error: 7.6e-10 with either), where
+#: the plain rule there would move them by up to 7e-8; with 0.2, 6e-10.  (Below 0.3 the careful
+#: quadrature's scan finds a zero or a near-zero minimum on most of them.)
+KAPPA_HERMITE = 0.3
 #: Skip the quadrature (the LD comes out 0): only for benchmarks/fast_ld.py's split of the cost.
 _SKIP_QUADRATURE = False
 #: False: ignore ``pilot_of`` (every state on its own pilot): only for benchmarks/fast_ld.py's comparison.
@@ -280,6 +292,28 @@ def _node_fields(st, g0, n_nodes, alpha, beta, scales, fv, dfv):
             dfv[3, m, j] = (kd - c2 * v) * scale
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, p, hv):
+    """The integral over [-1, 1] of |P|^p, P the Hermite interpolant of component ``i`` of lane ``j``
+    (values ``fv[i, :, j]``, derivatives ``dfv[i, :, j]``, :func:`_node_fields`), by the Gauss rule of
+    :func:`ldpend._quadrature.hermite_gauss` ``(hx, hw)``: ``sum_m hw[m] |sum_q data[q] hx[q, m]|^p``,
+    P's values at its ``2 n_nodes`` points gathered in ``hv``."""
+    nh = 2 * n_nodes
+    for m in range(nh):
+        hv[m] = 0.0
+    for q in range(n_nodes):
+        a = fv[i, q, j]
+        b = dfv[i, q, j]
+        for m in range(nh):
+            hv[m] = _q.fma(hx[q, m], a, hv[m])
+        for m in range(nh):
+            hv[m] = _q.fma(hx[n_nodes + q, m], b, hv[m])
+    total = 0.0
+    for m in range(nh):
+        total = _q.fma(hw[m], _q.powp(hv[m], p), total)
+    return total
+
+
 @nb.njit(cache=True)
 def _panel_grid(pilot_steps, tau, t_pilot, panel_steps, quantum):
     """Each lane's base panel count (``panel_steps`` mean Taylor steps of its pilot per panel,
@@ -306,13 +340,16 @@ _QROWS = 64
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _panels(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work):
+def _panels(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam,
+            ld, work):
     """:func:`_panels_sized` for any resolution (``n_nodes = xn.size``, ``n_jacobi = tx.shape[1]``)."""
-    _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
+    _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa,
+                  lam, ld, work)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _panels_6_8(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work):
+def _panels_6_8(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa,
+                lam, ld, work):
     """:func:`_panels_sized` for 6 nodes and 8-node Jacobi rules (the default resolution up to Taylor
     order 13), compiled with the sizes as constants: the quadrature takes 13 % less time than in
     :func:`_panels` on the benchmark's points on session 11's machine, 9 % on session 12's
@@ -320,24 +357,28 @@ def _panels_6_8(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, t
     (issue 3, session 11;
     ``tests/test_heyoka_step.py`` checks the equality); its compilation is dearer (a first
     fast-mode call compiles in 71 s instead of 53).  ``n_nodes`` and ``n_jacobi`` must be 6 and 8."""
-    _panels_sized(st, k0, k1, n_panels, halves, 6, 8, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
+    _panels_sized(st, k0, k1, n_panels, halves, 6, 8, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, ld,
+                  work)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld,
-                  work):
+def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa,
+                  lam, ld, work):
     """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of column ``j`` (``work``:
     :func:`_panel_work`; ``n_nodes``, ``n_jacobi``: the sizes of ``xn`` and of the rules ``tx``).
 
     ``st`` has shape ((k1 - k0) * n_nodes, 6, columns): the states at the nodes of those panels
     (``halves[k - k0, j]``: the half-width of panel k of column j).  Per panel: the field at the
-    nodes for all columns at once; the plain rule on each component that passes the test; the
-    careful quadrature (:func:`ldpend._quadrature.careful_batch`) on all the others of the panel
+    nodes for all columns at once; on each component that keeps its sign on the nodes, the plain
+    rule if min |f_i| >= ``kappa`` max |f_i| there, else the Gauss rule of ``hw`` (``2 n_nodes``
+    points) on its Hermite interpolant (values at those points ``data @ hx``,
+    :func:`ldpend._quadrature.hermite_gauss`) if min |f_i| >= ``lam`` max |f_i|; the careful
+    quadrature (:func:`ldpend._quadrature.careful_batch`) on all the others of the panel
     together.  Each column's panels are added to ``ld[j]`` one at a time, in order, each as the sum
     over its components, so its result depends neither on the other columns nor on how its panels
     are split between calls.
     """
-    fv, dfv, datas, ws, plain, which = work
+    fv, dfv, datas, ws, plain, which, hv = work
     lanes = ld.size
     results = ws[-1]
     for k in range(k0, k1):
@@ -361,12 +402,15 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
                     a = abs(a)
                     lo = min(lo, a)
                     hi = max(hi, a)
-                if (pos and neg) or lo < kappa * hi:
+                if (pos and neg) or lo < lam * hi:
                     for m in range(n_nodes):
                         datas[nc, m] = fv[i, m, j]
                         datas[nc, n_nodes + m] = dfv[i, m, j]
                     which[i, j] = nc
                     nc += 1
+                elif lo < kappa * hi:
+                    plain[i, j] = _hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, p, hv)
+                    which[i, j] = -1
                 else:
                     sacc = 0.0
                     for m in range(n_nodes):
@@ -391,7 +435,7 @@ def _panel_work(lanes, n_nodes, n_jacobi):
     """Work arrays of :func:`_panels` for ``lanes`` columns."""
     return (np.empty((4, n_nodes, lanes)), np.empty((4, n_nodes, lanes)), np.empty((4 * lanes, 2 * n_nodes)),
             _q.workspace(4 * lanes, 2 * n_nodes, n_nodes, n_jacobi), np.empty((4, lanes)),
-            np.empty((4, lanes), dtype=np.int64))
+            np.empty((4, lanes), dtype=np.int64), np.empty(2 * n_nodes))
 
 
 @nb.njit(cache=True)
@@ -473,21 +517,22 @@ def _pilot(step_f, y0, pars, order, t_pilot, max_steps, scale_momenta):
 
 @nb.njit(cache=True, nogil=True)
 def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
-               tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta, given_pilot, given_scales):
+               tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature, n_active, scale_momenta, given_pilot,
+               given_scales):
     """:func:`_run_batch_with` the quadrature of any resolution (:func:`_panels`)."""
     return _run_batch_with(_panels, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
-                           max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active,
-                           scale_momenta, given_pilot, given_scales)
+                           max_steps, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature,
+                           n_active, scale_momenta, given_pilot, given_scales)
 
 
 @nb.njit(cache=True, nogil=True)
 def _run_batch_6_8(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
-                   tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta, given_pilot,
+                   tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature, n_active, scale_momenta, given_pilot,
                    given_scales):
     """:func:`_run_batch_with` the quadrature for 6 nodes and 8-node Jacobi rules (:func:`_panels_6_8`)."""
     return _run_batch_with(_panels_6_8, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
-                           max_steps, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active,
-                           scale_momenta, given_pilot, given_scales)
+                           max_steps, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature,
+                           n_active, scale_momenta, given_pilot, given_scales)
 
 
 def _kernel_for(n_nodes, n_jacobi):
@@ -498,7 +543,7 @@ def _kernel_for(n_nodes, n_jacobi):
 
 @nb.njit(cache=True, inline="always", nogil=True)
 def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps,
-                    xn, wn, hinv, tx, tw, p, alpha, beta, kappa, with_quadrature, n_active, scale_momenta,
+                    xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature, n_active, scale_momenta,
                     given_pilot, given_scales):
     """The LD, final state, status, step count and momentum scale of each lane of one batch, by
     heyoka's step at address ``step_f`` (:mod:`ldpend._heyoka_step`).
@@ -623,8 +668,8 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
                 for q in range(m):
                     if qn[j] == _QROWS:  # lane j's queue is full: the quadrature of every lane's queue
                         if with_quadrature:
-                            panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, p, alpha, beta, kappa,
-                                     ld, work)
+                            panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta,
+                                     kappa, lam, ld, work)
                         qn[:] = 0
                     c = qn[j]
                     for g in range(nn):
@@ -670,7 +715,7 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
         elif not reached[i]:
             status[i] = _hs.STEP_LIMIT
     if with_quadrature:
-        panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, p, alpha, beta, kappa, ld, work)
+        panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, ld, work)
     return ld, final, status, steps, scales
 
 
@@ -749,10 +794,11 @@ def pilot(pend, states, tau, tol, max_steps=1_000_000):
 
 def _rules(tol, p):
     """The quadrature's rules at the mode's tolerance ``tol`` and exponent ``p`` (:func:`resolution`):
-    ``(xn, wn, hinv, tx, tw, panel_steps)``, as :func:`_batch` and :func:`_kernel_run` take them."""
+    ``(xn, wn, hinv, tx, tw, hx, hw, panel_steps)``, as :func:`_batch` and :func:`_kernel_run` take them."""
     panel_steps, n_nodes, n_jacobi = resolution(tol)
     xn, wn, _, hinv, tx, tw = _q.rules(n_nodes, n_jacobi, p)
-    return xn, wn, hinv, tx, tw, panel_steps
+    hx, hw = _q.hermite_gauss(n_nodes)
+    return xn, wn, hinv, tx, tw, hx, hw, panel_steps
 
 
 def _kernel_run(step_f, order, y0, pars, pend, tau, p, max_steps, rules, with_quadrature=True, n_active=BATCH,
@@ -760,18 +806,19 @@ def _kernel_run(step_f, order, y0, pars, pend, tau, p, max_steps, rules, with_qu
     """``(ld, final, status, steps, scales)`` of one batch by the kernel for the resolution of ``rules``
     (:func:`_rules`; the kernel :func:`_kernel_for` picks, or ``kernel``), with heyoka's compiled step
     at ``step_f`` of Taylor order ``order``; the rest of the kernel's arguments are this module's
-    constants (:data:`PILOT_TIME`, :data:`PANEL_QUANTUM`, :data:`SPLIT`, :data:`KAPPA`) and the
+    constants (:data:`PILOT_TIME`, :data:`PANEL_QUANTUM`, :data:`SPLIT`, :data:`KAPPA`,
+    :data:`KAPPA_HERMITE`) and the
     momentum scaling's switch (:func:`momentum_scaling`).  The status codes are
     :mod:`ldpend._heyoka_step`'s; ``scales``: each lane's momentum scale.  ``given``: ``(pilot_steps,
     scales)`` per lane, as :func:`_batch` takes it (default: every lane's own pilot)."""
-    xn, wn, hinv, tx, tw, panel_steps = rules
+    xn, wn, hinv, tx, tw, hx, hw, panel_steps = rules
     lanes = y0.shape[1]
     if given is None:
         given = (np.full(lanes, -1, dtype=np.int64), np.ones(lanes))
     kernel = kernel or _kernel_for(xn.size, tx.shape[1])
     return kernel(step_f, y0, pars, order, float(tau), min(tau, PILOT_TIME), panel_steps, PANEL_QUANTUM,
-                  SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, p, pend.alpha, pend.beta, KAPPA,
-                  with_quadrature, n_active, _scaling["enabled"], np.asarray(given[0], dtype=np.int64),
+                  SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, hx, hw, p, pend.alpha, pend.beta, KAPPA,
+                  KAPPA_HERMITE, with_quadrature, n_active, _scaling["enabled"], np.asarray(given[0], dtype=np.int64),
                   np.asarray(given[1], dtype=np.float64))
 
 

@@ -177,6 +177,50 @@ def test_careful_without_zeros_is_the_gauss_rule():
     assert _careful(f, lambda x: 1.0 + 0.2 * x, 0.5, True) == pytest.approx(want, rel=1e-13)
 
 
+@pytest.mark.parametrize("n", [6, 8])
+def test_hermite_gauss_is_exact_on_polynomials(n):
+    """The values at the rule's 2n points of a polynomial of degree 2n - 1 come from its node data
+    exactly (to rounding), and the rule integrates it exactly (p = 1, a positive polynomial)."""
+    rng = np.random.default_rng(n)
+    hx_t, hw = Q.hermite_gauss(n)
+    xn, _ = np.polynomial.legendre.leggauss(n)
+    y, _ = np.polynomial.legendre.leggauss(2 * n)
+    for _ in range(20):
+        c = rng.normal(size=2 * n)
+        c[0] = np.abs(c).sum() + 1.0  # positive on [-1, 1]
+        P = np.polynomial.Polynomial(c)
+        data = np.concatenate([P(xn), P.deriv()(xn)])
+        np.testing.assert_allclose(data @ hx_t, P(y), rtol=1e-12, atol=1e-12 * c[0])
+        fv = P(xn).reshape(1, n, 1)
+        dfv = P.deriv()(xn).reshape(1, n, 1)
+        got = fast._hermite_rule(fv, dfv, 0, 0, n, hx_t, hw, 1.0, np.empty(2 * n))
+        assert got == pytest.approx(P.integ()(1.0) - P.integ()(-1.0), rel=1e-13)
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=st.floats(0.0, 0.5), b=st.floats(0.1, 1.5), phase=st.floats(0.0, 6.3), c=st.floats(-5.0, 5.0).filter(
+    lambda v: abs(v) > 0.2), p=st.sampled_from([0.3, 0.5, 1.0]))
+def test_hermite_rule_matches_mpmath(a, b, phase, c, p):
+    """On the components the kernel gives the Hermite rule (one sign on the panel, min |f| at least
+    fast.KAPPA_HERMITE max |f|; here f = c (1 + a sin(b x + phase)), min/max on the nodes down to
+    0.34), the rule is within 2e-10 of the integral of |f|^p.  (With b up to 2, a quarter period
+    across the panel, the Hermite interpolant itself is off: 4e-9 here, 2e-9 for the careful
+    quadrature on the same interpolant.)"""
+
+    def f(x):
+        return c * (1.0 + a * np.sin(b * x + phase))
+
+    def df(x):
+        return c * a * b * np.cos(b * x + phase)
+
+    hx_t, hw = Q.hermite_gauss(6)
+    xn, _ = np.polynomial.legendre.leggauss(6)
+    got = fast._hermite_rule(f(xn).reshape(1, 6, 1), df(xn).reshape(1, 6, 1), 0, 0, 6, hx_t, hw, p, np.empty(12))
+    mp.mp.dps = 30
+    want = float(mp.quad(lambda x: abs(c * (1 + a * mp.sin(b * x + phase))) ** p, [-1, 1]))
+    assert got == pytest.approx(want, rel=2e-10)
+
+
 def test_fma_rounds_once():
     """The quadrature's fma is fused: (1 + 2^-30)^2 - (1 + 2^-29) is 2^-60 exactly, which a
     multiply then an add rounds to 0."""
@@ -288,6 +332,21 @@ def test_default_quadrature_is_converged(references):
         with fast.quadrature(*fast.resolution(1e-8)):
             ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
         assert abs(ld / ref - 1) < bound
+
+
+def test_hermite_rule_moves_the_ld_little(references, monkeypatch):
+    """The Hermite rule (fast.KAPPA_HERMITE) in place of the careful quadrature on the components
+    that keep their sign with min |f| >= 0.3 max |f| on the nodes: the LDs of the two reference
+    orbits at tol 1e-8 move by 1.2e-11 and 1.3e-11 (issue 3, session 16), far below their error
+    (the second's LD is 5.7e-10 from the stored reference either way)."""
+    for pend, s, ref in references:
+        now = L.lagrangian_descriptor(pend, s, mode="fast")[0]
+        monkeypatch.setattr(fast, "KAPPA_HERMITE", fast.KAPPA)  # every such component careful
+        before = L.lagrangian_descriptor(pend, s, mode="fast")[0]
+        monkeypatch.undo()
+        assert now != before  # the rule is used
+        assert abs(now / before - 1) < 1e-10
+        assert abs(now / ref - 1) < 1e-8
 
 
 def test_panels_follow_the_step_size(monkeypatch):
