@@ -30,7 +30,9 @@ cost
     The floors integrate the same variables as the fast mode (heyoka's: the momenta divided by each
     lane's momentum scale, from the fast mode's own pilot, not timed).  ``fast_unscaled``: the
     fast mode without its momentum scaling (before session 13), timed beside it; ``fast_kappa0.5``:
-    the fast mode with the plain/careful switch of before session 14 (``fast.KAPPA = 0.5``), likewise.
+    the fast mode with the plain/careful switch of before session 14 (``fast.KAPPA = 0.5``), likewise;
+    ``fast_careful``: without session 16's Hermite rule (``fast.KAPPA_HERMITE = fast.KAPPA``), likewise,
+    and how far it moves the LDs.
     The fast mode is also timed at tol 5e-8 (``TOL11``: Taylor order 11, its default until
     session 11, when the tolerance 1e-8 moved to order 12; beside heyoka's floor at that
     tolerance) and 1e-10, and at 1e-8 with the kernel for any resolution (``fast_generic``:
@@ -38,10 +40,19 @@ cost
 budget
     Where the careful quadrature's time goes: the cost part's trajectories cut into the fast mode's
     base panels, each component of the field on each panel sorted as the kernel sorts it (plain
-    rule, or careful quadrature: with a sign change among the nodes, with a zero or a minimum of
-    |f| found by the scan of the margins and the nodes, or with nothing), each kind's careful
-    quadrature timed (one thread), against the time the target fast/floor <= 1.5 leaves for all
-    of the LD's work: half of heyoka's bare flow (timed beside the fast mode, as in the cost part).
+    rule, Hermite rule, or careful quadrature: with a sign change among the nodes, with a zero or a
+    minimum of |f| found by the scan of the margins and the nodes, or with nothing), the Hermite
+    rule and each kind's careful quadrature timed (one thread), against the time the target
+    fast/floor <= 1.5 leaves for all of the LD's work: half of heyoka's bare flow (timed beside the
+    fast mode, as in the cost part).
+rules
+    The quadrature's rules on exact trajectories: POINTS' centres and HOLDOUT's integrated by heyoka
+    at tolerance 1e-16 at the nodes of the fast mode's sub-panels (rtol 1e-8) and at the points of
+    two composite Gauss--Legendre references (24 and 40 pieces of 10 nodes per panel); per component
+    of the field without a sign change among the nodes, the plain rule, the Hermite rule and the
+    careful quadrature on the same node data against the reference, summed over each regular
+    trajectory's panels by band of min|f|/max|f| on the nodes: where ``fast.KAPPA_HERMITE`` comes
+    from.
 settings
     The quadrature's resolution (panel width in Taylor steps, Gauss--Legendre nodes, Jacobi
     nodes; ``ldpend.fast.quadrature``) against its cost per point and the LD error of the
@@ -65,7 +76,8 @@ scale
     the two cores): the ratio of today's timings to the stored ones, and whether the points come out
     bitwise the same.
 
-Usage:  python benchmarks/fast_ld.py [--part accuracy|holdout|cost|budget|settings|classification|scale|all] [--n-class 500]
+Usage:  python benchmarks/fast_ld.py [--part accuracy|holdout|cost|budget|rules|settings|classification|scale|all]
+        [--n-class 500]
 Results: benchmarks/results/fast_ld_<part>.txt (and fast_ld_classification.png).
 No wall-clock time is asserted anywhere: this script only prints.
 """
@@ -437,27 +449,37 @@ def kappa(value):
     return mock.patch.object(fast, "KAPPA", value)
 
 
+def careful_only():
+    """The fast mode without the Hermite rule (``fast.KAPPA_HERMITE = fast.KAPPA``: the careful
+    quadrature on every component that fails the plain rule's test, as before issue 3's session 16)."""
+    return mock.patch.object(fast, "KAPPA_HERMITE", fast.KAPPA)
+
+
 def part_cost():
     numba.set_num_threads(1)
     rtol = 1e-8
     lines = [header("Cost per point (five trajectories), one thread, rtol = atol = 1e-8")]
     rows = []
     digits = {"paper": [], "fast": []}
+    hermite_moved = 0.0  # the largest relative change of an LD by the Hermite rule
     warm_up(("fast", "paper"))
     for (alpha, sigma, energy), pend, g, parts, states, pilot_of in cost_groups():
         npts = len(g)
-        def fast_variant(rtol_, dense_only=False, generic=False, scaling=True, kappa_=None):
+        def fast_variant(rtol_, dense_only=False, generic=False, scaling=True, kappa_=None, hermite=True):
             def run():
                 with without_quadrature() if dense_only else contextlib.nullcontext(), \
                         generic_kernel() if generic else contextlib.nullcontext(), fast.momentum_scaling(scaling), \
-                        kappa(kappa_) if kappa_ is not None else contextlib.nullcontext():
+                        kappa(kappa_) if kappa_ is not None else contextlib.nullcontext(), \
+                        contextlib.nullcontext() if hermite else careful_only():
                     return _timed(integrate_ld, pend, states, "fast", rtol_, pilot_of)
             return run
 
-        (t_paper, _, st_paper, dr_paper), (t_fast, _, st_fast, dr_fast), (t_hy, steps_hy), (t_unscaled, _, st_unscaled, _), \
-            (t_kappa05, *_) = interleaved_best([lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
-                                                lambda: heyoka_floor(pend, states, rtol), fast_variant(rtol, scaling=False),
-                                                fast_variant(rtol, kappa_=0.5)])
+        (t_paper, _, st_paper, dr_paper), (t_fast, ld_fast, st_fast, dr_fast), (t_hy, steps_hy), \
+            (t_unscaled, _, st_unscaled, _), (t_kappa05, *_), (t_careful, ld_careful, *_) = interleaved_best([
+                lambda: _timed(integrate_ld, pend, states, "paper", rtol), fast_variant(rtol),
+                lambda: heyoka_floor(pend, states, rtol), fast_variant(rtol, scaling=False),
+                fast_variant(rtol, kappa_=0.5), fast_variant(rtol, hermite=False)])
+        hermite_moved = max(hermite_moved, float(np.max(np.abs(ld_fast / ld_careful - 1))))
         (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop), (t_generic, *_) = interleaved_best([
             fast_variant(1e-10), fast_variant(rtol, dense_only=True), lambda: dop853_floor(pend, states, rtol),
             fast_variant(rtol, generic=True)])
@@ -473,7 +495,7 @@ def part_cost():
             "fast_5e-8_ms": 1e3 * t_fast11 / npts, "floor_heyoka_5e-8_ms": 1e3 * t_hy11 / npts,
             "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
             "fast_generic_ms": 1e3 * t_generic / npts, "fast_unscaled_ms": 1e3 * t_unscaled / npts,
-            "fast_kappa0.5_ms": 1e3 * t_kappa05 / npts,
+            "fast_kappa0.5_ms": 1e3 * t_kappa05 / npts, "fast_careful_ms": 1e3 * t_careful / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
             "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
             "nfev_scipy": nfev_sp, "nfev_paper": st_paper[:, 1].mean(), "steps_fast": st_fast[:, 1].mean(),
@@ -487,7 +509,7 @@ def part_cost():
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
     tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms", "fast_5e-8_ms",
              "floor_heyoka_5e-8_ms", "fast_1e-10_ms", "fast_generic_ms", "fast_unscaled_ms",
-             "fast_kappa0.5_ms"]].mul(t.points, axis=0).sum()
+             "fast_kappa0.5_ms", "fast_careful_ms"]].mul(t.points, axis=0).sum()
     n = t.points.sum()
     lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
                  f"per point, the panels and the states at the quadrature nodes (on the steps' Taylor polynomials) "
@@ -524,6 +546,10 @@ def part_cost():
     lines.append(f"the plain/careful switch (ldpend.fast.KAPPA = {fast.KAPPA}; fast_kappa0.5: 0.5, as before session 14): "
                  f"fast/fast_kappa0.5 {tot.fast_ms / tot['fast_kappa0.5_ms']:.3f}x; paper/fast_kappa0.5 "
                  f"{tot.paper_ms / tot['fast_kappa0.5_ms']:.2f}x\n")
+    lines.append(f"the Hermite rule (ldpend.fast.KAPPA_HERMITE = {fast.KAPPA_HERMITE}; fast_careful: the careful quadrature "
+                 f"in its place, as before session 16): fast/fast_careful {tot.fast_ms / tot.fast_careful_ms:.3f}x; "
+                 f"paper/fast_careful {tot.paper_ms / tot.fast_careful_ms:.2f}x; the {len(digits['fast'])} LDs move by "
+                 f"at most {hermite_moved:.2g} (relative)\n")
     write("cost", lines)
 
 
@@ -1038,6 +1064,146 @@ def part_budget():
     write("budget", lines)
 
 
+#: The thresholds of the rules part: min|f|/max|f| on the nodes below which a component that keeps
+#: its sign goes to the careful quadrature instead of the Hermite rule (fast.KAPPA_HERMITE is one).
+RULES_LAMBDAS = (0.15, 0.2, 0.25, 0.3, 0.4)
+
+
+def _sub_panels(ta, width, n_panels, panel_steps):
+    """The starts and half-widths of the fast mode's sub-panels of one trajectory (``ta``: heyoka's
+    integrator at the fast mode's tolerance, at t = 0): its Taylor steps counted in each base panel
+    (fractionally) and each base panel cut into ``ceil(steps / (fast.SPLIT * panel_steps))`` equal
+    pieces, at most ``fast.M_MAX``, as the kernel cuts them."""
+    lo = np.arange(n_panels) * width
+    count = np.zeros(n_panels)
+    t0 = 0.0
+    while ta.time < TAU:
+        ta.step(max_delta_t=TAU - ta.time)
+        t1 = ta.time
+        for k in range(int(t0 // width), min(n_panels - 1, int(t1 // width)) + 1):
+            overlap = min(t1, lo[k] + width) - max(t0, lo[k])
+            count[k] += overlap / (t1 - t0) if overlap > 0.0 else 0.0
+        t0 = t1
+    m = np.minimum(fast.M_MAX, np.maximum(1, np.ceil(count / (fast.SPLIT * panel_steps)))).astype(int)
+    starts = np.concatenate([lo[k] + np.arange(m[k]) * width / m[k] for k in range(n_panels)])
+    return starts, np.repeat(0.5 * width / m, m)
+
+
+@numba.njit(error_model="numpy")
+def _fields_at(st, alpha, beta):
+    """The vector field (4, n) at the states ``st`` (n, 6), by ``fast._field``."""
+    out = np.empty((4, st.shape[0]))
+    for r in range(st.shape[0]):
+        out[0, r], out[1, r], out[2, r], out[3, r] = fast._field(st[r, 0], st[r, 1], st[r, 2], st[r, 3], st[r, 4],
+                                                                 st[r, 5], alpha, beta)
+    return out
+
+
+def part_rules():
+    """The quadrature's rules against references on exact trajectories, panel component by panel
+    component: where ``fast.KAPPA_HERMITE`` comes from, and how each rule fares above ``fast.KAPPA``."""
+    import heyoka as hy
+
+    from ldpend import _quadrature as Q
+
+    rtol = 1e-8
+    panel_steps, n_nodes, n_jacobi = fast.resolution(rtol)
+    xn, wn, _, hinv, tx, tw = Q.rules(n_nodes, n_jacobi, 0.5)
+    hx, hw = Q.hermite_gauss(n_nodes)
+    g, w = np.polynomial.legendre.leggauss(10)
+    refs = []
+    for n_sub in (24, 40):  # two composite Gauss-Legendre rules of 10 nodes, n_sub pieces per panel
+        a = -1.0 + 2.0 * np.arange(n_sub) / n_sub
+        refs.append(((a[:, None] + (g[None, :] + 1.0) / n_sub).ravel(), np.tile(w / n_sub, n_sub)))
+    label = sali_labels()
+    points = list(zip(POINTS, label)) + [(h, "regular") for h in HOLDOUT]
+    rows = []
+    for (alpha, sigma, energy, theta1, p1), lab in points:
+        pend = L.DoublePendulum(alpha, sigma)
+        s = L.section_state(pend, energy, theta1, p1)
+        steps, scales = fast.pilot(pend, s[None, :], TAU, rtol)
+        n_panels, widths = fast._panel_grid(steps, TAU, min(TAU, fast.PILOT_TIME), panel_steps, fast.PANEL_QUANTUM)
+        y0 = [math.cos(s[0]), math.sin(s[0]), math.cos(s[1]), math.sin(s[1])]
+        ta = hy.taylor_adaptive(fast._system(hy), y0 + [s[2] / scales[0], s[3] / scales[0]],
+                                pars=[pend.alpha, pend.beta, scales[0]], tol=fast.heyoka_tolerance(rtol))
+        starts, halves = _sub_panels(ta, float(widths[0]), int(n_panels[0]), panel_steps)
+        x_all = np.concatenate([xn, refs[0][0], refs[1][0]])
+        t = (starts[:, None] + halves[:, None] * (x_all[None, :] + 1.0)).ravel()
+        order = np.argsort(t, kind="stable")
+        exact = hy.taylor_adaptive(fast._system(hy), y0 + [s[2], s[3]], pars=[pend.alpha, pend.beta, 1.0], tol=1e-16)
+        st = np.empty((t.size, 6))
+        st[order] = exact.propagate_grid(np.concatenate([[0.0], t[order]]))[-1][1:]
+        f = _fields_at(st, pend.alpha, pend.beta).reshape(4, starts.size, x_all.size)
+        ref = [(np.sqrt(np.abs(f[:, :, n_nodes + o:n_nodes + o + r[0].size])) * r[1]).sum(-1)
+               for o, r in ((0, refs[0]), (refs[0][0].size, refs[1]))]
+        node_st = st.reshape(starts.size, x_all.size, 6)[:, :n_nodes].reshape(-1, 6, 1)
+        fv = np.empty((4, n_nodes, 1))
+        dfv = np.empty((4, n_nodes, 1))
+        data = np.empty((starts.size, 4, 2 * n_nodes))
+        for k in range(starts.size):
+            fast._node_fields(node_st, k * n_nodes, n_nodes, pend.alpha, pend.beta, halves[k:k + 1], fv, dfv)
+            data[k, :, :n_nodes] = fv[:, :, 0]
+            data[k, :, n_nodes:] = dfv[:, :, 0]
+        data = data.reshape(-1, 2 * n_nodes)
+        ws = Q.workspace(16, 2 * n_nodes, n_nodes, n_jacobi)
+        careful = np.empty(len(data))
+        for c0 in range(0, len(data), 16):
+            d = np.ascontiguousarray(data[c0:c0 + 16])
+            Q.careful_batch(hinv, d, len(d), xn, tx, tw, 0.5, ws)
+            careful[c0:c0 + len(d)] = ws[-1][:len(d)]
+        hv = np.empty(2 * n_nodes)
+        fh = data[:, :n_nodes].T.reshape(1, n_nodes, -1).copy()
+        dh = data[:, n_nodes:].T.reshape(1, n_nodes, -1).copy()
+        hermite = np.array([fast._hermite_rule(fh, dh, 0, j, n_nodes, hx, hw, 0.5, hv) for j in range(len(data))])
+        vals = data[:, :n_nodes]
+        rows.append(dict(SALI=lab, half=np.repeat(halves, 4), ref=ref[1].T.ravel(), converged=np.abs(ref[0] - ref[1]).T.ravel()
+                         <= 1e-13 * np.abs(ref[1]).T.ravel(), plain=(wn * np.sqrt(np.abs(vals))).sum(1),
+                         hermite=hermite, careful=careful,
+                         sign=(vals > 0).any(1) & (vals < 0).any(1),
+                         ratio=np.abs(vals).min(1) / np.abs(vals).max(1)))
+    regular = [r for r in rows if r["SALI"] == "regular"]
+    lines = [header("The quadrature's rules on exact trajectories, panel by panel, rtol = atol = 1e-8")]
+    lines.append(f"# {len(rows)} trajectories (POINTS' centres and HOLDOUT's; {len(regular)} regular by SALI), each "
+                 f"integrated by heyoka at tolerance 1e-16 (exact node data) and cut into the fast mode's sub-panels "
+                 f"at rtol 1e-8 ({n_nodes} nodes; base panels of {panel_steps:g} mean steps, cut by fast.SPLIT); per "
+                 f"component of the field on each panel: the plain {n_nodes}-node rule, the Hermite rule "
+                 f"(fast._hermite_rule, {2 * n_nodes} points) and the careful quadrature, all on the same node data, "
+                 f"against a reference (composite Gauss-Legendre, 40 pieces of 10 nodes; 'converged': within 1e-13 "
+                 f"of 24 pieces). Components with a sign change among the nodes (careful in every scheme) have no "
+                 f"converged reference and are left out of the errors.\n")
+    allc = {k: np.concatenate([r[k] for r in rows]) for k in ("sign", "ratio", "converged")}
+    lines.append(f"components: {allc['sign'].size}; with a sign change {allc['sign'].mean():.3f}; without one, "
+                 f"min|f|/max|f| >= {fast.KAPPA} (plain rule) {np.mean(~allc['sign'] & (allc['ratio'] >= fast.KAPPA)):.3f}, "
+                 f"in [{fast.KAPPA_HERMITE}, {fast.KAPPA}) (Hermite rule) "
+                 f"{np.mean(~allc['sign'] & (allc['ratio'] >= fast.KAPPA_HERMITE) & (allc['ratio'] < fast.KAPPA)):.3f}, "
+                 f"below {fast.KAPPA_HERMITE} (careful) {np.mean(~allc['sign'] & (allc['ratio'] < fast.KAPPA_HERMITE)):.3f}; "
+                 f"references converged on {allc['converged'][~allc['sign']].mean():.3f} of those without\n")
+
+    def moved(r, rule, lo, hi, against):
+        """|sum over the components in the band of (rule - against) * half| / the trajectory's LD."""
+        sel = ~r["sign"] & (r["ratio"] >= lo) & (r["ratio"] < hi) & r["converged"]
+        ld = (r["half"] * np.where(r["sign"] | ~r["converged"], r["careful"], r["ref"])).sum()
+        return abs(((r[rule] - r[against]) * r["half"])[sel].sum()) / ld
+
+    lines.append("\nthe LDs of the regular trajectories: the largest relative change when the components without a "
+                 "sign change and min|f|/max|f| in [lambda, KAPPA) take a rule instead of the careful quadrature "
+                 "(vs_careful), and that band's error against the reference with each rule (vs_ref)\n")
+    table = []
+    for lam in RULES_LAMBDAS:
+        row = {"lambda": lam}
+        for rule in ("plain", "hermite", "careful"):
+            if rule != "careful":
+                row[f"{rule}_vs_careful"] = max(moved(r, rule, lam, fast.KAPPA, "careful") for r in regular)
+            row[f"{rule}_vs_ref"] = max(moved(r, rule, lam, fast.KAPPA, "ref") for r in regular)
+        table.append(row)
+    lines.append(pd.DataFrame(table).to_string(index=False, float_format=lambda v: f"{v:.2g}") + "\n")
+    lines.append("\nthe plain rule's components (min|f|/max|f| >= KAPPA): their error against the reference, the "
+                 f"largest over the regular trajectories: plain rule {max(moved(r, 'plain', fast.KAPPA, 2.0, 'ref') for r in regular):.2g}, "
+                 f"Hermite rule {max(moved(r, 'hermite', fast.KAPPA, 2.0, 'ref') for r in regular):.2g}, "
+                 f"careful {max(moved(r, 'careful', fast.KAPPA, 2.0, 'ref') for r in regular):.2g}\n")
+    write("rules", lines)
+
+
 def write(part, lines):
     RESULTS.mkdir(exist_ok=True)
     text = "".join(lines)
@@ -1047,8 +1213,8 @@ def write(part, lines):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["accuracy", "holdout", "cost", "budget", "settings", "classification", "scale",
-                                       "all"],
+    ap.add_argument("--part", choices=["accuracy", "holdout", "cost", "budget", "rules", "settings", "classification",
+                                       "scale", "all"],
                     default="all")
     ap.add_argument("--n-class", type=int, default=500, help="points per ensemble of the classification part")
     args = ap.parse_args()
@@ -1060,6 +1226,8 @@ def main():
         part_cost()
     if args.part in ("budget", "all"):
         part_budget()
+    if args.part in ("rules", "all"):
+        part_rules()
     if args.part in ("settings", "all"):
         part_settings()
     if args.part in ("classification", "all"):

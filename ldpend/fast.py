@@ -27,10 +27,12 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    kernel (:mod:`ldpend._heyoka_step`, :func:`_run_batch`: bitwise heyoka's steps; heyoka's own
    ``step`` behind a C callback is the fallback).
 3. **The cusps are integrated, not stepped over**: :mod:`ldpend._quadrature` uses Gauss--Legendre
-   where :math:`|f_i|^p` is analytic on the panel and, on panels where :math:`f_i` vanishes or
-   nearly does, locates its zeros (and the minima where it nearly vanishes) on the interpolating
-   polynomial and integrates the pieces with Gauss--Jacobi rules that carry the
-   :math:`|t - t_0|^p` cusp (any :math:`0 < p \le 1`).
+   where :math:`|f_i|^p` is analytic on the panel (on the node values where :math:`|f_i|` varies
+   little, :data:`KAPPA`; with twice the nodes on the Hermite interpolant of the node values and
+   derivatives where it varies more without coming near zero, :data:`KAPPA_HERMITE`) and, on
+   panels where :math:`f_i` vanishes or nearly does, locates its zeros (and the minima where it
+   nearly vanishes) on the interpolating polynomial and integrates the pieces with Gauss--Jacobi
+   rules that carry the :math:`|t - t_0|^p` cusp (any :math:`0 < p \le 1`).
 
 The mode's tolerance is ``tol = min(rtol, atol)``, a target for the LD's relative error.
 heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it)
@@ -100,7 +102,8 @@ PANEL_QUANTUM = 64
 #: Time span of the pilot integration that sets the panel width.
 PILOT_TIME = 10.0
 #: A panel is integrated by the plain rule only if min |f_i| >= KAPPA max |f_i| on its nodes
-#: (otherwise by the careful quadrature, :func:`ldpend._quadrature.careful_batch`).  0.5 until
+#: (otherwise by the Hermite rule, :data:`KAPPA_HERMITE`, or the careful quadrature,
+#: :func:`ldpend._quadrature.careful_batch`).  0.5 until
 #: issue 3's session 14: the plain rule's error on a panel near the threshold does not cancel
 #: between a point and its neighbours 1e-4 away, which fall on different sides of it, and R and S
 #: (differences between neighbours' LDs) of some regular orbits came out beyond a factor 2 of
@@ -108,19 +111,22 @@ PILOT_TIME = 10.0
 #: four ``REGULAR_LEVELS``, its ``kappa_0.5`` column: R 2.34 and 3.43).  With 0.7 all 196 come
 #: within 1.17, the LD of the benchmark's 32 regular orbits within 2.9e-9 of converged instead of
 #: 8.1e-9 (``--part settings``), for 6.2-6.9 % more time (``--part cost``, its ``fast_kappa0.5``
-#: column).
+#: column; since session 16 most components below 0.7 take the Hermite rule, and 0.5 would save
+#: only 2 %, with R still beyond 2 on those two orbits; all 196 within 1.2 with 0.7).
 KAPPA = 0.7
 #: A component that fails the plain rule's test but keeps its sign on the nodes with
 #: min |f_i| >= KAPPA_HERMITE max |f_i| is integrated by the Gauss--Legendre rule of 2 ``n_nodes``
-#: points on its Hermite interpolant (:func:`ldpend._quadrature.hermite_gauss`: no search for zeros
-#: or near-zero minima); below it, by the careful quadrature.  Chosen in issue 3's session 16 on
-#: the cost part's 28 trajectories, integrated by heyoka at tolerance 1e-16 so that the node data
-#: are exact, cut into the fast mode's panels, each component's integral against a composite
-#: Gauss--Legendre reference (24 and 40 pieces of 10 nodes agreeing to 1e-13): on the 16 regular
-#: ones, the Hermite rule on the components with a ratio in [0.3, 0.7) moves each LD by at most
-#: 1.7e-11 from the careful quadrature's (the LDs' own quadrature error: 7.6e-10 with either), where
-#: the plain rule there would move them by up to 7e-8; with 0.2, 6e-10.  (Below 0.3 the careful
-#: quadrature's scan finds a zero or a near-zero minimum on most of them.)
+#: points on its Hermite interpolant (:func:`_hermite_rule`, :func:`ldpend._quadrature.hermite_gauss`:
+#: no search for zeros or near-zero minima); below it, by the careful quadrature, as all of them
+#: were until issue 3's session 16.  Chosen on exact trajectories (``benchmarks/fast_ld.py --part
+#: rules``: 44 trajectories integrated by heyoka at tolerance 1e-16, cut into the fast mode's panels
+#: at rtol 1e-8, each component's integral by each rule against a composite Gauss--Legendre
+#: reference): on the 32 regular ones, the Hermite rule on the components with a ratio in
+#: [0.3, KAPPA) moves the LDs by at most 5.1e-11 from the careful quadrature's (the band's own error
+#: against the reference: 1.5e-9 with either), where the plain rule would move them by up to
+#: 7.8e-8; with 0.2, 9.1e-10.  They are a quarter of all components, and the fast mode takes
+#: 8-9 % less time (``--part cost``, its ``fast_careful`` column; 90 ns each instead of the careful
+#: quadrature's 220-470, ``--part budget``).
 KAPPA_HERMITE = 0.3
 #: Skip the quadrature (the LD comes out 0): only for benchmarks/fast_ld.py's split of the cost.
 _SKIP_QUADRATURE = False
@@ -933,12 +939,13 @@ def reference_ld(pend, states, tau=700.0, p=0.5):
     """Converged LDs: the fast mode at tol 1e-15 with a fine quadrature (:data:`REFERENCE_QUADRATURE`).
 
     How we know it converged: a second reference (tol 1e-14, panels of two steps, 8 nodes) agrees
-    with it to 1.3e-11 or better on the 16 regular orbits of ``benchmarks/fast_ld.py`` (9.0e-12 on
-    its 16 HOLDOUT orbits; 4.8e-12 and 3.8e-12 before issue 3's session 14 moved :data:`KAPPA`,
-    5.6e-11 on session 11's machine), and the paper's mode at rtol 1e-13
+    with it to 4.9e-12 or better on the 16 regular orbits of ``benchmarks/fast_ld.py`` (4.2e-12 on
+    its 16 HOLDOUT orbits; 1.3e-11 and 9.0e-12 from issue 3's session 14, which moved :data:`KAPPA`,
+    to session 16's :data:`KAPPA_HERMITE`, 4.8e-12 and 3.8e-12 before, 5.6e-11 on session 11's
+    machine), and the paper's mode at rtol 1e-13
     (another integrator, another quadrature) to 1e-7 (``benchmarks/results/fast_ld_accuracy.txt``);
     without the momentum scaling (before issue 3's session 13) the α = σ = 16 orbit of HOLDOUT, the
-    one the scaling is for, comes out within 4e-15 of it.  Chaotic orbits
+    one the scaling is for, comes out within 5e-15 of it.  Chaotic orbits
     have no converged LD at tau = 700 (their LD changes by ~1 % with any change of method).
     """
     from .descriptors import lagrangian_descriptor

@@ -17,7 +17,8 @@ from ldpend.model import rhs_kernel
 # Converged LDs (tau = 700, p = 1/2) of two regular orbits: the fast mode at tol 1e-15 (Taylor order
 # 19 until issue 3's session 11, 20 since: within 7e-12 of these values; with session 13's
 # momentum scaling within 4e-11, the digits stored; with session 14's plain/careful switch,
-# fast.KAPPA, 2.7e-11 and 3.9e-11) with the fine
+# fast.KAPPA, 2.7e-11 and 3.9e-11; with session 16's Hermite rule, fast.KAPPA_HERMITE, 2.2e-11 and
+# 3.4e-11) with the fine
 # quadrature of benchmarks/fast_ld.py (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).
 # A second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node rules) agrees to 8e-12 and the
 # paper's mode at rtol 1e-13 (DOP853, a different integrator and quadrature) to 7e-8 and 3e-8
@@ -295,12 +296,13 @@ def test_resolution_follows_the_order():
 # ---------------------------------------------------------------- the LD against converged references
 
 def test_fast_ld_against_converged_reference(references):
-    """Measured: 4.3e-11 and 5.4e-10 at tol 1e-8 (Taylor order 12), 2.1e-11 and 7.6e-10 at 2e-9 (order
-    13), 7.3e-13 and 2.9e-11 at 1e-10 (order 14); the paper's mode at 1e-8 is off by 2.6e-5 and 2.5e-4.
-    (Before the plain/careful switch of issue 3's session 14, fast.KAPPA: 2.7e-10 and 3.6e-9 at
-    1e-8; before the momentum scaling of session 13: 2.9e-10 and 4.1e-9.  At order 11, the default
-    before session 11: 6e-11 and 4.9e-8 then, 7.1e-10 and 7.9e-9 in session 13, 2.5e-10 and 2.4e-8
-    now.)"""
+    """Measured: 3.7e-11 and 5.4e-10 at tol 1e-8 (Taylor order 12), 1.8e-11 and 7.7e-10 at 2e-9 (order
+    13), 3.7e-12 and 2.5e-11 at 1e-10 (order 14); the paper's mode at 1e-8 is off by 2.6e-5 and 2.5e-4
+    (issue 3, session 16, with the Hermite rule, fast.KAPPA_HERMITE; 4.3e-11 and 5.4e-10 at 1e-8
+    before it).  (Before the plain/careful switch of issue 3's session 14, fast.KAPPA: 2.7e-10 and
+    3.6e-9 at 1e-8; before the momentum scaling of session 13: 2.9e-10 and 4.1e-9.  At order 11, the
+    default before session 11: 6e-11 and 4.9e-8 then, 7.1e-10 and 7.9e-9 in session 13, 2.4e-10 and
+    2.4e-8 now.)"""
     for (pend, s, ref), bound8, bound_tight in zip(references, (1e-9, 1e-8), (1e-9, 1e-8)):
         ld8 = L.lagrangian_descriptor(pend, s, mode="fast")[0]
         assert abs(ld8 / ref - 1) < bound8
@@ -313,9 +315,10 @@ def test_fast_ld_against_converged_reference(references):
 
 def test_the_ld_converges_with_the_tolerance(references):
     """At tol 1e-12 and 1e-15 the quadrature follows the order (fast.RESOLUTION: panels of 2 steps,
-    8 nodes) and the LD keeps converging: measured 1.0e-12 and 4.8e-13 at 1e-12, 1.0e-12 and 8.3e-13
-    at 1e-15 (about 3e-12 before the plain/careful switch of issue 3's session 14, 3e-11 and 4e-11
-    before the momentum scaling of session 13).  (With the resolution of tol 1e-8 at every tolerance it stalled at 2e-8 on the 16
+    8 nodes) and the LD keeps converging: measured 3.3e-12 and 2.9e-12 at 1e-12, 3.3e-12 and 2.8e-12
+    at 1e-15 (session 16; 1.0e-12 and 4.8e-13 at 1e-12 before its Hermite rule, about 3e-12 before
+    the plain/careful switch of issue 3's session 14, 3e-11 and 4e-11 before the momentum scaling of
+    session 13).  (With the resolution of tol 1e-8 at every tolerance it stalled at 2e-8 on the 16
     regular orbits of benchmarks/fast_ld.py.)"""
     for pend, s, ref in references:
         for tol in (1e-12, 1e-15):
@@ -325,9 +328,9 @@ def test_the_ld_converges_with_the_tolerance(references):
 
 def test_default_quadrature_is_converged(references):
     """The quadrature of order 12 (the default tolerance) on its own: at tol 1e-15, where the
-    integration's error is negligible; measured 1.6e-11 and 4.7e-10 (1.3e-10 and 1.3e-9 before the
-    plain/careful switch of issue 3's session 14), below the integration's error at tol 1e-8 on the
-    second orbit (5.4e-10)."""
+    integration's error is negligible; measured 1.2e-11 and 4.6e-10 (session 16; 1.6e-11 and 4.7e-10
+    before its Hermite rule, 1.3e-10 and 1.3e-9 before the plain/careful switch of issue 3's session
+    14), below the integration's error at tol 1e-8 on the second orbit (5.4e-10)."""
     for (pend, s, ref), bound in zip(references, (1e-9, 3e-9)):
         with fast.quadrature(*fast.resolution(1e-8)):
             ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
@@ -352,9 +355,9 @@ def test_hermite_rule_moves_the_ld_little(references, monkeypatch):
 def test_panels_follow_the_step_size(monkeypatch):
     """An orbit whose Taylor step varies 14-fold along it (alpha = 2, sigma = 1/4; one of
     benchmarks/fast_ld.py's HOLDOUT): with base panels of 4 *mean* steps alone, the LD misses the
-    converged one by 3.9e-7 at tol 1e-8 and 1.0e-7 at 2e-9 (panels of 15 steps in the fast phases);
-    with the base panels cut where the steps are short (fast.SPLIT) it is within 5e-9 (measured
-    1.4e-9 and 6.7e-10; 1.5e-9 and 1.6e-10 before the plain/careful switch of issue 3's session 14,
+    converged one by 3.9e-7 at tol 1e-8 and 2.2e-7 at 2e-9 (panels of 15 steps in the fast phases;
+    measured in session 16); with the base panels cut where the steps are short (fast.SPLIT) it is
+    within 5e-9 (measured 1.4e-9 and 6.7e-10, with or without session 16's Hermite rule; 1.5e-9 and 1.6e-10 before the plain/careful switch of issue 3's session 14,
     2.4e-9 and 2.7e-10 before the momentum scaling of session 13)."""
     pend, s = _state(2.0, 0.25, 7.0, 1.4674, -4.5672)
     ref = fast.reference_ld(pend, s)[0]
@@ -371,9 +374,9 @@ def test_large_momenta_are_integrated_scaled():
     issue 3's session 13 (alpha = sigma = 16, |p1| up to 163): integrated in the momenta
     themselves (heyoka's error control relative, so loose on cos, sin), the LD misses the converged
     one by 2.0e-8; in q = p / P (fast._momentum_scale: P = 128 here) it is within 1e-8 (measured
-    4.9e-10 at tol 1e-8, 5.9e-10 at 2e-9; 3.3e-10 and 2.3e-9 before the plain/careful switch of
-    session 14).  The converged reference does not depend on the scaling
-    (measured 4e-15)."""
+    5.2e-10 at tol 1e-8, 6.0e-10 at 2e-9 with session 16's Hermite rule; 4.9e-10 and 5.9e-10 before
+    it, 3.3e-10 and 2.3e-9 before the plain/careful switch of session 14).  The converged reference
+    does not depend on the scaling (measured 5e-15)."""
     pend, s = _state(16.0, 16.0, -109.2, 0.1494, -1.7245)
     ref = fast.reference_ld(pend, s)[0]
     with fast.momentum_scaling(False):
@@ -510,8 +513,8 @@ def test_neighbours_fall_on_one_side_of_the_plain_careful_switch(monkeypatch):
     factor 2 of converged until issue 3's session 14: on some panels the point and its neighbours
     fell on different sides of the switch between the plain Gauss rule and the careful quadrature
     (fast.KAPPA = 0.5), and the plain rule's error did not cancel in the differences.  Measured: R
-    and S 3.22 times converged with KAPPA = 0.5, 1.001 with the default 0.7; D and C within 1.001
-    either way.  Converged: the fast mode at tol 1e-12 with benchmarks/fast_ld.py's REF2 quadrature."""
+    and S 3.22 times converged with KAPPA = 0.5, 1.013 with the default 0.7 (session 16, with the
+    Hermite rule, fast.KAPPA_HERMITE; 1.001 before it); D and C within 1.001 either way.  Converged: the fast mode at tol 1e-12 with benchmarks/fast_ld.py's REF2 quadrature."""
     pend, energy, th, p1 = L.DoublePendulum(1.0, 8.0), 100.0, 2.1425, -23.7154
     with fast.quadrature(panel_steps=2.0, n_nodes=8, n_jacobi=12):
         conv = L.chaos_indicators(pend, energy, [th], [p1], mode="fast", rtol=1e-12, atol=1e-12)
