@@ -178,10 +178,13 @@ def test_careful_without_zeros_is_the_gauss_rule():
     assert _careful(f, lambda x: 1.0 + 0.2 * x, 0.5, True) == pytest.approx(want, rel=1e-13)
 
 
-@pytest.mark.parametrize("n", [6, 8])
+@pytest.mark.parametrize("n", [6, 8, 12])
 def test_hermite_gauss_is_exact_on_polynomials(n):
     """The values at the rule's 2n points of a polynomial of degree 2n - 1 come from its node data
-    exactly (to rounding), and the rule integrates it exactly (p = 1, a positive polynomial)."""
+    exactly (to rounding), and the rule integrates it exactly (p = 1, a positive polynomial).  The
+    resolutions in use have 6 and 8 nodes, the reference's 12 (``fast.REFERENCE_QUADRATURE``): the
+    monomial Hermite matrix has condition number 3e8 there (7e3 at 6 nodes), but the values come out
+    within 3e-16 of the polynomial's coefficients' size at all three."""
     rng = np.random.default_rng(n)
     hx_t, hw = Q.hermite_gauss(n)
     xn, _ = np.polynomial.legendre.leggauss(n)
