@@ -1161,6 +1161,8 @@ def part_rules():
                          hermite=hermite, careful=careful,
                          sign=(vals > 0).any(1) & (vals < 0).any(1),
                          ratio=np.abs(vals).min(1) / np.abs(vals).max(1)))
+    for r in rows:  # the trajectory's LD: the reference where it converged, the careful quadrature elsewhere
+        r["ld"] = (r["half"] * np.where(r["sign"] | ~r["converged"], r["careful"], r["ref"])).sum()
     regular = [r for r in rows if r["SALI"] == "regular"]
     lines = [header("The quadrature's rules on exact trajectories, panel by panel, rtol = atol = 1e-8")]
     lines.append(f"# {len(rows)} trajectories (POINTS' centres and HOLDOUT's; {len(regular)} regular by SALI), each "
@@ -1182,8 +1184,7 @@ def part_rules():
     def moved(r, rule, lo, hi, against):
         """|sum over the components in the band of (rule - against) * half| / the trajectory's LD."""
         sel = ~r["sign"] & (r["ratio"] >= lo) & (r["ratio"] < hi) & r["converged"]
-        ld = (r["half"] * np.where(r["sign"] | ~r["converged"], r["careful"], r["ref"])).sum()
-        return abs(((r[rule] - r[against]) * r["half"])[sel].sum()) / ld
+        return abs(((r[rule] - r[against]) * r["half"])[sel].sum()) / r["ld"]
 
     lines.append("\nthe LDs of the regular trajectories: the largest relative change when the components without a "
                  "sign change and min|f|/max|f| in [lambda, KAPPA) take a rule instead of the careful quadrature "

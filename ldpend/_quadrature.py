@@ -71,6 +71,13 @@ N_MARGIN = 1
 W_NEAR = 2.0
 
 
+def _hermite_conditions(xn):
+    """The Hermite interpolation conditions on the monomials x^k, k < 2n, at the nodes ``xn``: rows
+    ``xn^k`` (values) then ``k xn^(k-1)`` (derivatives), so that ``H @ coef = [f(xn), f'(xn)]``."""
+    k = np.arange(2 * xn.size)
+    return np.vstack([xn[:, None] ** k, k * xn[:, None] ** np.maximum(k - 1, 0)])
+
+
 def rules(n_nodes: int, n_jacobi: int, p: float):
     """Node sets: Legendre nodes and weights, and four segment rules.
 
@@ -86,9 +93,7 @@ def rules(n_nodes: int, n_jacobi: int, p: float):
     # Monomial coefficients of the interpolant from the node values (c = vinv @ f), and of the
     # Hermite interpolant from values and derivatives (c = hinv @ [f, f']).
     vinv_t = np.ascontiguousarray(np.linalg.inv(np.vander(xn, increasing=True)).T)
-    k = np.arange(2 * n_nodes)
-    herm = np.vstack([xn[:, None] ** k, k * xn[:, None] ** np.maximum(k - 1, 0)])
-    hinv_t = np.ascontiguousarray(np.linalg.inv(herm).T)
+    hinv_t = np.ascontiguousarray(np.linalg.inv(_hermite_conditions(xn)).T)
     tx = np.empty((4, n_jacobi))
     tw = np.empty((4, n_jacobi))
     for k, (a, b) in enumerate([(0.0, 0.0), (0.0, p), (p, 0.0), (p, p)]):
@@ -109,13 +114,12 @@ def hermite_gauss(n_nodes: int):
     ``data = [f(x_1..n), f'(x_1..n)]`` at the ``n`` Gauss--Legendre nodes ``x`` (the layout of
     :func:`careful_sized`'s ``datas``), so that :math:`\int_{-1}^1 |P|^p \approx \sum_m hw_m
     |(data\,hx_t)_m|^p` without P's coefficients.  ``hx_t`` solves ``H^T hx_t = Y^T``, ``H`` the
-    Hermite conditions on the monomials (as in :func:`rules`), ``Y[m, k] = y_m^k``.
+    Hermite conditions on the monomials (:func:`_hermite_conditions`, as in :func:`rules`),
+    ``Y[m, k] = y_m^k``.
     """
     xn, _ = np.polynomial.legendre.leggauss(n_nodes)
     y, hw = np.polynomial.legendre.leggauss(2 * n_nodes)
-    k = np.arange(2 * n_nodes)
-    herm = np.vstack([xn[:, None] ** k, k * xn[:, None] ** np.maximum(k - 1, 0)])
-    hx_t = np.linalg.solve(herm.T, (y[:, None] ** k).T)
+    hx_t = np.linalg.solve(_hermite_conditions(xn).T, (y[:, None] ** np.arange(2 * n_nodes)).T)
     return np.ascontiguousarray(hx_t), hw
 
 

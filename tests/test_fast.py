@@ -360,8 +360,9 @@ def test_panels_follow_the_step_size(monkeypatch):
     benchmarks/fast_ld.py's HOLDOUT): with base panels of 4 *mean* steps alone, the LD misses the
     converged one by 3.9e-7 at tol 1e-8 and 2.2e-7 at 2e-9 (panels of 15 steps in the fast phases;
     measured in session 16); with the base panels cut where the steps are short (fast.SPLIT) it is
-    within 5e-9 (measured 1.4e-9 and 6.7e-10, with or without session 16's Hermite rule; 1.5e-9 and 1.6e-10 before the plain/careful switch of issue 3's session 14,
-    2.4e-9 and 2.7e-10 before the momentum scaling of session 13)."""
+    within 5e-9 (measured 1.4e-9 and 6.7e-10, with or without session 16's Hermite rule; 1.5e-9 and
+    1.6e-10 before the plain/careful switch of issue 3's session 14, 2.4e-9 and 2.7e-10 before the
+    momentum scaling of session 13)."""
     pend, s = _state(2.0, 0.25, 7.0, 1.4674, -4.5672)
     ref = fast.reference_ld(pend, s)[0]
     for tol in (1e-8, 2e-9):
