@@ -44,7 +44,10 @@ budget
     minimum of |f| found by the scan of the margins and the nodes, or with nothing), the Hermite
     rule and each kind's careful quadrature timed (one thread), against the time the target
     fast/floor <= 1.5 leaves for all of the LD's work: half of heyoka's bare flow (timed beside the
-    fast mode, as in the cost part).
+    fast mode, as in the cost part).  Then the arithmetic alone, with everything else left out
+    (``_ideal_nodes`` at every node of the base panels, on nodes of real steps; ``_ideal_signs`` for
+    every sign change, on the real node data): a bound on what any kernel written as this one is
+    (one node, one component at a time) spends beside the bare flow.
 rules
     The quadrature's rules on exact trajectories: POINTS' centres and HOLDOUT's integrated by heyoka
     at tolerance 1e-16 at the nodes of the fast mode's sub-panels (rtol 1e-8) and at the points of
@@ -930,11 +933,11 @@ def _hermite_seconds(hf, hd, n_nodes, hx, hw, p, hv, block):
 
 
 @numba.njit(error_model="numpy")
-def _careful_all(minv_t, datas, xn, tx, tw, p, ws, chunk, items):
+def _careful_all(minv_t, datas, xn, tx, tw, p, ws, chunk, items, values):
     """``ldpend._quadrature.careful_batch`` on ``datas`` in batches of ``chunk`` (compiled for
     constant sizes at 6 nodes and 8-node Jacobi rules, as the kernel ``fast._panels_6_8``); each
     interpolant's item count (the workspace's ``n_items``: the zeros and minima of |P| its scan
-    found) goes to ``items``."""
+    found) goes to ``items``, its integral to ``values``."""
     constant = xn.size == 6 and datas.shape[1] == 12 and tx.shape[1] == 8
     for c0 in range(0, datas.shape[0], chunk):
         nc = min(chunk, datas.shape[0] - c0)
@@ -943,6 +946,7 @@ def _careful_all(minv_t, datas, xn, tx, tw, p, ws, chunk, items):
         else:
             fast._q.careful_batch(minv_t, datas[c0:c0 + nc], nc, xn, tx, tw, p, ws)
         items[c0:c0 + nc] = ws[4][:nc]
+        values[c0:c0 + nc] = ws[-1][:nc]
 
 
 @numba.njit(error_model="numpy")
@@ -950,17 +954,127 @@ def _careful_seconds(minv_t, datas, xn, tx, tw, p, ws, chunk, items, block):
     """The time :func:`_careful_all` takes on ``datas``, each ``block`` of them (a few hundred:
     within the caches, as the kernel's, which it has just computed) timed on its second run."""
     seconds = 0.0
+    values = np.empty(datas.shape[0])
     for b0 in range(0, datas.shape[0], block):
         d = datas[b0:b0 + block]
         it = items[b0:b0 + block]
-        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it)
+        v = values[b0:b0 + block]
+        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it, v)
         with numba.objmode(t0="f8"):
             t0 = time.perf_counter()
-        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it)
+        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it, v)
         with numba.objmode(t1="f8"):
             t1 = time.perf_counter()
         seconds += t1 - t0
     return seconds
+
+
+def _node_samples(ta, grid, count, scale):
+    """Up to ``count`` of the quadrature nodes ``grid`` (times, increasing) with the Taylor
+    coefficients of the step of heyoka's integrator ``ta`` (scalar, at time 0, momenta divided by
+    ``scale``) that holds each: ``(tc, d)``, ``tc[g, o, v]`` coefficient ``o`` of variable ``v``
+    (the momenta's multiplied back by ``scale``; padded with zeros to 8 variables) and ``d[g]`` the
+    node's offset from its step's start, for :func:`_ideal_nodes`."""
+    tc = np.zeros((count, ta.order + 1, 8))
+    d = np.empty(count)
+    g = 0
+    while g < count and g < grid.size:
+        t0 = ta.time
+        ta.step(write_tc=True)
+        while g < count and g < grid.size and grid[g] <= ta.time:
+            tc[g, :, :6] = ta.tc.T
+            tc[g, :, 4:6] *= scale
+            d[g] = grid[g] - t0
+            g += 1
+    return tc[:g], d[:g]
+
+
+@numba.njit(error_model="numpy")
+def _ideal_nodes(tc, d, wn, alpha, beta):
+    """The arithmetic the quadrature needs at each node, alone: the state from the step's Taylor
+    polynomials (the kernel's Horner recurrences, the six variables side by side), the field
+    (``fast._field``), |f_i|^p of its four components (p = 1/2) and their weighted sum (the plain
+    rule's); no walk over the steps, no derivatives, no test of which rule applies.  ``tc``, ``d``:
+    :func:`_node_samples`; returns the sum (so that the work is not optimised away)."""
+    order = tc.shape[1] - 1
+    n_nodes = wn.size
+    total = 0.0
+    st = np.empty(8)
+    for g in range(d.size):
+        x = d[g]
+        for v in range(8):
+            st[v] = tc[g, order, v]
+        for o in range(order - 1, -1, -1):
+            for v in range(8):
+                st[v] = fast._q.fma(st[v], x, tc[g, o, v])
+        f0, f1, f2, f3 = fast._field(st[0], st[1], st[2], st[3], st[4], st[5], alpha, beta)
+        total += wn[g % n_nodes] * (math.sqrt(abs(f0)) + math.sqrt(abs(f1)) + math.sqrt(abs(f2)) + math.sqrt(abs(f3)))
+    return total
+
+
+@numba.njit(error_model="numpy")
+def _ideal_signs(minv_t, datas, xn, tx, tw, out):
+    """The arithmetic of a component with a sign change among the nodes, alone: the Hermite
+    interpolant's coefficients (``datas[c] @ minv_t``, as the careful quadrature), three Newton steps
+    on it from the secant point of the first pair of nodes with a sign change, and the two 8-node
+    Gauss--Jacobi rules (p = 1/2) on the pieces on either side of that zero; no scan of the margins
+    and nodes for other zeros and near-zero minima, no events, no graded pieces: what the careful
+    quadrature of ``ldpend._quadrature`` does beyond this is there for accuracy.  Each result goes
+    to ``out[c]``."""
+    nd = datas.shape[1]
+    nq = tx.shape[1]
+    n = xn.size
+    coef = np.empty(nd)
+    xs = np.empty(2 * nq)
+    fs = np.empty(2 * nq)
+    for c in range(datas.shape[0]):
+        for k in range(nd):
+            coef[k] = 0.0
+        for m in range(nd):
+            dm = datas[c, m]
+            for k in range(nd):
+                coef[k] = fast._q.fma(minv_t[m, k], dm, coef[k])
+        a, b, fa, fb = -1.0, 1.0, -1.0, 1.0
+        for m in range(n - 1):
+            if (datas[c, m] > 0.0) != (datas[c, m + 1] > 0.0):
+                a, b, fa, fb = xn[m], xn[m + 1], datas[c, m], datas[c, m + 1]
+                break
+        r = a - fa * (b - a) / (fb - fa)
+        for _ in range(3):
+            fx = coef[nd - 1]
+            dx = 0.0
+            for k in range(nd - 2, -1, -1):
+                dx = fast._q.fma(dx, r, fx)
+                fx = fast._q.fma(fx, r, coef[k])
+            r = min(max(r - fx / dx, a), b)
+        h1 = 0.5 * (r + 1.0)
+        h2 = 0.5 * (1.0 - r)
+        for m in range(nq):
+            xs[m] = -1.0 + h1 * (tx[2, m] + 1.0)  # rule 2: the zero at the right end
+            xs[nq + m] = r + h2 * (tx[1, m] + 1.0)  # rule 1: at the left end
+        for m in range(2 * nq):
+            fs[m] = coef[nd - 1]
+        for k in range(nd - 2, -1, -1):
+            ck = coef[k]
+            for m in range(2 * nq):
+                fs[m] = fast._q.fma(fs[m], xs[m], ck)
+        s1 = 0.0
+        s2 = 0.0
+        for m in range(nq):
+            s1 = fast._q.fma(tw[2, m], math.sqrt(abs(fs[m])), s1)
+            s2 = fast._q.fma(tw[1, m], math.sqrt(abs(fs[nq + m])), s2)
+        out[c] = h1 * s1 + h2 * s2
+
+
+def _best_seconds(fn, repeat=5):
+    """The fastest of ``repeat`` calls of ``fn()`` (after one untimed call)."""
+    fn()
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def part_budget():
@@ -979,7 +1093,7 @@ def part_budget():
     hv = np.empty(2 * n_nodes)
     chunk = 4 * fast.BATCH  # the kernel's careful batches: the components of one panel of every lane
     ws = Q.workspace(chunk, 2 * n_nodes, n_nodes, n_jacobi)
-    datas, signs, items, hfs, hds = [], [], [], [], []
+    datas, values, signs, items, hfs, hds, samples = [], [], [], [], [], [], []
     plain = total = zeros = 0
     floor_s = fast_s = 0.0
     warm_up(("fast",))
@@ -1001,6 +1115,10 @@ def part_budget():
                 y0 = [math.cos(s[0]), math.sin(s[0]), math.cos(s[1]), math.sin(s[1]), s[2] / scale, s[3] / scale]
                 ta = hy.taylor_adaptive(fast._system(hy), y0, pars=[pend.alpha, pend.beta, scale],
                                         tol=fast.heyoka_tolerance(rtol))
+                if len(samples) < n_points:  # one trajectory per point: nodes with their steps' coefficients
+                    tc, d = _node_samples(hy.taylor_adaptive(fast._system(hy), y0, pars=[pend.alpha, pend.beta, scale],
+                                                             tol=fast.heyoka_tolerance(rtol)), grid, 1000, scale)
+                    samples.append((pend, tc, d))
                 out = ta.propagate_grid(np.concatenate([[0.0], grid]))[-1][1:]
                 st = np.empty((grid.size, 6, 1))
                 st[:, :, 0] = out
@@ -1008,16 +1126,19 @@ def part_budget():
                 n_plain, hf, hd, d, sg, n_zeros = _panel_components(st, n_pan, n_nodes, pend.alpha, pend.beta,
                                                                     0.5 * width, fast.KAPPA, fast.KAPPA_HERMITE)
                 it = np.empty(len(d), dtype=np.int64)
-                _careful_all(hinv, d, xn, tx, tw, 0.5, ws, chunk, it)
+                val = np.empty(len(d))
+                _careful_all(hinv, d, xn, tx, tw, 0.5, ws, chunk, it, val)
                 plain += n_plain
                 zeros += n_zeros
                 total += 4 * n_pan
                 datas.append(d)
+                values.append(val)
                 signs.append(sg)
                 hfs.append(hf)
                 hds.append(hd)
                 items.append(it)
-    datas, signs, items = np.concatenate(datas), np.concatenate(signs), np.concatenate(items)
+    datas, values, signs, items = (np.concatenate(datas), np.concatenate(values), np.concatenate(signs),
+                                   np.concatenate(items))
     hf, hd = np.concatenate(hfs, axis=2), np.concatenate(hds, axis=2)
     floor_ms = 1e3 * floor_s / n_points
     fast_ms = 1e3 * fast_s / n_points
@@ -1047,6 +1168,28 @@ def part_budget():
             sign_ns = 1e9 * best / max(1, len(d))
         lines.append(f"{name:48s} {len(d):8d} {100 * len(d) / total:6.1f}% {1e9 * best / max(1, len(d)):8.0f} "
                      f"{ms:9.2f}\n")
+    # the arithmetic alone, at every node and for every sign change (everything else left out)
+    node_s = sum(_best_seconds(lambda: _ideal_nodes(tc, d, wn, pend.alpha, pend.beta)) for pend, tc, d in samples)
+    node_ns = 1e9 * node_s / sum(len(d) for _, _, d in samples)
+    ds = np.ascontiguousarray(datas[signs])
+    ideal = np.empty(len(ds))
+    ideal_ns = 1e9 * _best_seconds(lambda: _ideal_signs(hinv, ds, xn, tx, tw, ideal), 3) / max(1, len(ds))
+    moved = np.abs(ideal / values[signs] - 1)
+    off = moved >= 1e-10
+    more = 100 * np.mean(items[signs][off] > 1) if off.any() else 0.0
+    nodes_pt = total // 4 * n_nodes / n_points
+    ideal_ms = 1e-6 * (nodes_pt * node_ns + signs.sum() / n_points * ideal_ns)
+    lines.append(f"the arithmetic alone (everything else left out: the walk over the steps, the derivatives at the nodes, "
+                 f"which rule applies, the Hermite rule, the careful quadrature without a sign change, and the sign "
+                 f"changes' search for more zeros and near-zero minima): at each of the {nodes_pt:.0f} nodes per point "
+                 f"(base panels) the state from its step's Taylor polynomials, the field, |f_i|^(1/2) and the plain rule's "
+                 f"sum ({node_ns:.1f} ns, _ideal_nodes, on {sum(len(d) for _, _, d in samples)} nodes of real steps), and "
+                 f"for each sign change the interpolant's coefficients, three Newton steps and two 8-node Jacobi rules "
+                 f"({ideal_ns:.0f} ns, _ideal_signs; it gives the careful quadrature's integral within 1e-10 on "
+                 f"{100 * np.mean(~off):.1f} % of them, and misses it by up to {moved.max():.1e}; on {more:.0f} % of "
+                 f"the others the careful quadrature's scan found more than one zero or minimum, margins included): "
+                 f"{ideal_ms:.2f} ms per point, "
+                 f"{ideal_ms / (0.5 * floor_ms):.2f} of what the target leaves for all of the LD's work\n")
     lines.append(f"careful quadrature in all: {careful_ms:.2f} ms per point; heyoka's bare flow (the floor) "
                  f"{floor_ms:.2f} ms per point, so fast/floor <= 1.5 leaves {0.5 * floor_ms:.2f} ms per point for "
                  f"all of the LD's work (panels, node states, fields, plain and careful quadrature); the panels with "
