@@ -1066,6 +1066,113 @@ def _ideal_signs(minv_t, datas, xn, tx, tw, out):
         out[c] = h1 * s1 + h2 * s2
 
 
+@numba.njit(error_model="numpy")
+def _ideal_nodes_simd(tct, d, wn, alpha, beta, block):
+    """:func:`_ideal_nodes` vectorised across nodes: ``block`` nodes at a time, every operation a loop
+    over them (numba's loop vectoriser; the block a run-time value, so that LLVM does not unroll the
+    loops instead; one array per variable: with a 2-D array of them the loops ran twice as slow);
+    ``tct``: :func:`_node_samples`' coefficients as ``[variable, order, node]``."""
+    order = tct.shape[1] - 1
+    n = d.size
+    n_nodes = wn.size
+    work = np.empty((7, block))
+    c1, s1, c2, s2, p1, p2, f = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
+    total = 0.0
+    for g0 in range(0, n, block):
+        nb_ = min(block, n - g0)
+        for g in range(nb_):
+            c1[g] = tct[0, order, g0 + g]
+            s1[g] = tct[1, order, g0 + g]
+            c2[g] = tct[2, order, g0 + g]
+            s2[g] = tct[3, order, g0 + g]
+            p1[g] = tct[4, order, g0 + g]
+            p2[g] = tct[5, order, g0 + g]
+        for o in range(order - 1, -1, -1):
+            for g in range(nb_):
+                x = d[g0 + g]
+                c1[g] = fast._q.fma(c1[g], x, tct[0, o, g0 + g])
+                s1[g] = fast._q.fma(s1[g], x, tct[1, o, g0 + g])
+                c2[g] = fast._q.fma(c2[g], x, tct[2, o, g0 + g])
+                s2[g] = fast._q.fma(s2[g], x, tct[3, o, g0 + g])
+                p1[g] = fast._q.fma(p1[g], x, tct[4, o, g0 + g])
+                p2[g] = fast._q.fma(p2[g], x, tct[5, o, g0 + g])
+        for g in range(nb_):
+            f0, f1, f2, f3 = fast._field(c1[g], s1[g], c2[g], s2[g], p1[g], p2[g], alpha, beta)
+            f[g] = math.sqrt(abs(f0)) + math.sqrt(abs(f1)) + math.sqrt(abs(f2)) + math.sqrt(abs(f3))
+        for g in range(nb_):
+            total += wn[(g0 + g) % n_nodes] * f[g]
+    return total
+
+
+@numba.njit(error_model="numpy")
+def _ideal_signs_simd(minv_t, datas, xn, tx, tw, out, block):
+    """:func:`_ideal_signs` vectorised across components: ``block`` of them at a time (as the kernel
+    batches the components of a panel), every operation a loop over them (numba's loop vectoriser;
+    the block a run-time value).  The same operations on each component, so the same results."""
+    nd = datas.shape[1]
+    nq = tx.shape[1]
+    n = xn.size
+    dt = np.empty((nd, block))
+    coef = np.empty((nd, block))
+    xs = np.empty((2 * nq, block))
+    fs = np.empty((2 * nq, block))
+    # one array per quantity: as rows of one 2-D array (which LLVM cannot tell apart) they took 135 ns
+    # per component instead of 117
+    a, b, fa, fb, r = np.empty(block), np.empty(block), np.empty(block), np.empty(block), np.empty(block)
+    fx, dx, s1, s2 = np.empty(block), np.empty(block), np.empty(block), np.empty(block)
+    for c0 in range(0, datas.shape[0], block):
+        nb_ = min(block, datas.shape[0] - c0)
+        for m in range(nd):
+            for c in range(nb_):
+                dt[m, c] = datas[c0 + c, m]
+                coef[m, c] = 0.0
+        for m in range(nd):
+            for k in range(nd):
+                w = minv_t[m, k]
+                for c in range(nb_):
+                    coef[k, c] = fast._q.fma(w, dt[m, c], coef[k, c])
+        for c in range(nb_):
+            a[c], b[c], fa[c], fb[c] = -1.0, 1.0, -1.0, 1.0
+        for m in range(n - 2, -1, -1):  # downwards: the first pair of nodes with a sign change wins
+            for c in range(nb_):
+                change = (dt[m, c] > 0.0) != (dt[m + 1, c] > 0.0)
+                a[c] = xn[m] if change else a[c]
+                b[c] = xn[m + 1] if change else b[c]
+                fa[c] = dt[m, c] if change else fa[c]
+                fb[c] = dt[m + 1, c] if change else fb[c]
+        for c in range(nb_):
+            r[c] = a[c] - fa[c] * (b[c] - a[c]) / (fb[c] - fa[c])
+        for _ in range(3):
+            for c in range(nb_):
+                fx[c] = coef[nd - 1, c]
+                dx[c] = 0.0
+            for k in range(nd - 2, -1, -1):
+                for c in range(nb_):
+                    dx[c] = fast._q.fma(dx[c], r[c], fx[c])
+                    fx[c] = fast._q.fma(fx[c], r[c], coef[k, c])
+            for c in range(nb_):
+                r[c] = min(max(r[c] - fx[c] / dx[c], a[c]), b[c])
+        for m in range(nq):
+            for c in range(nb_):
+                xs[m, c] = -1.0 + 0.5 * (r[c] + 1.0) * (tx[2, m] + 1.0)
+                xs[nq + m, c] = r[c] + 0.5 * (1.0 - r[c]) * (tx[1, m] + 1.0)
+                fs[m, c] = coef[nd - 1, c]
+                fs[nq + m, c] = coef[nd - 1, c]
+        for k in range(nd - 2, -1, -1):
+            for m in range(2 * nq):
+                for c in range(nb_):
+                    fs[m, c] = fast._q.fma(fs[m, c], xs[m, c], coef[k, c])
+        for c in range(nb_):
+            s1[c] = 0.0
+            s2[c] = 0.0
+        for m in range(nq):
+            for c in range(nb_):
+                s1[c] = fast._q.fma(tw[2, m], math.sqrt(abs(fs[m, c])), s1[c])
+                s2[c] = fast._q.fma(tw[1, m], math.sqrt(abs(fs[nq + m, c])), s2[c])
+        for c in range(nb_):
+            out[c0 + c] = 0.5 * (r[c] + 1.0) * s1[c] + 0.5 * (1.0 - r[c]) * s2[c]
+
+
 def _best_seconds(fn, repeat=5):
     """The fastest of ``repeat`` calls of ``fn()`` (after one untimed call)."""
     fn()
@@ -1179,6 +1286,18 @@ def part_budget():
     more = 100 * np.mean(items[signs][off] > 1) if off.any() else 0.0
     nodes_pt = total // 4 * n_nodes / n_points
     ideal_ms = 1e-6 * (nodes_pt * node_ns + signs.sum() / n_points * ideal_ns)
+    # the same, vectorised (64 nodes, or 16 components as the kernel batches a panel's, at a time)
+    simd_s = 0.0
+    for pend, tc, d in samples:
+        tct = np.ascontiguousarray(tc[:, :, :6].transpose(2, 1, 0))
+        same = _ideal_nodes_simd(tct, d, wn, pend.alpha, pend.beta, 64) / _ideal_nodes(tc, d, wn, pend.alpha, pend.beta)
+        assert abs(same - 1) < 1e-12, same
+        simd_s += _best_seconds(lambda: _ideal_nodes_simd(tct, d, wn, pend.alpha, pend.beta, 64))
+    node_simd_ns = 1e9 * simd_s / sum(len(d) for _, _, d in samples)
+    ideal_simd = np.empty(len(ds))
+    sign_simd_ns = 1e9 * _best_seconds(lambda: _ideal_signs_simd(hinv, ds, xn, tx, tw, ideal_simd, 16), 3) / max(1, len(ds))
+    assert np.array_equal(ideal_simd, ideal)
+    simd_ms = 1e-6 * (nodes_pt * node_simd_ns + signs.sum() / n_points * sign_simd_ns)
     lines.append(f"the arithmetic alone (everything else left out: the walk over the steps, the derivatives at the nodes, "
                  f"which rule applies, the Hermite rule, the careful quadrature without a sign change, and the sign "
                  f"changes' search for more zeros and near-zero minima): at each of the {nodes_pt:.0f} nodes per point "
@@ -1189,7 +1308,11 @@ def part_budget():
                  f"{100 * np.mean(~off):.1f} % of them, and misses it by up to {moved.max():.1e}; on {more:.0f} % of "
                  f"the others the careful quadrature's scan found more than one zero or minimum, margins included): "
                  f"{ideal_ms:.2f} ms per point, "
-                 f"{ideal_ms / (0.5 * floor_ms):.2f} of what the target leaves for all of the LD's work\n")
+                 f"{ideal_ms / (0.5 * floor_ms):.2f} of what the target leaves for all of the LD's work; vectorised "
+                 f"by numba's loop vectoriser, 64 nodes or 16 components at a time (_ideal_nodes_simd, _ideal_signs_simd: "
+                 f"the same results, bit for bit for the sign changes, to 1e-12 for the nodes' sum, added in "
+                 f"another order), {node_simd_ns:.1f} and {sign_simd_ns:.0f} ns, {simd_ms:.2f} ms per point, "
+                 f"{simd_ms / (0.5 * floor_ms):.2f} of it\n")
     lines.append(f"careful quadrature in all: {careful_ms:.2f} ms per point; heyoka's bare flow (the floor) "
                  f"{floor_ms:.2f} ms per point, so fast/floor <= 1.5 leaves {0.5 * floor_ms:.2f} ms per point for "
                  f"all of the LD's work (panels, node states, fields, plain and careful quadrature); the panels with "
