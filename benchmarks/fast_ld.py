@@ -47,7 +47,9 @@ budget
     fast mode, as in the cost part).  Then the arithmetic alone, with everything else left out
     (``_ideal_nodes`` at every node of the base panels, on nodes of real steps; ``_ideal_signs`` for
     every sign change, on the real node data): a bound on what any kernel written as this one is
-    (one node, one component at a time) spends beside the bare flow.
+    (one node, one component at a time) spends beside the bare flow; the same vectorised by numba
+    (``_ideal_nodes_simd``, ``_ideal_signs_simd``), and the nodes' arithmetic written by hand in
+    LLVM IR for 4 nodes at a time (``_ir_nodes``).
 rules
     The quadrature's rules on exact trajectories: POINTS' centres and HOLDOUT's integrated by heyoka
     at tolerance 1e-16 at the nodes of the fast mode's sub-panels (rtol 1e-8) and at the points of
@@ -1173,6 +1175,87 @@ def _ideal_signs_simd(minv_t, datas, xn, tx, tw, out, block):
             out[c0 + c] = 0.5 * (r[c] + 1.0) * s1[c] + 0.5 * (1.0 - r[c]) * s2[c]
 
 
+def _ir_nodes(order):
+    """:func:`_ideal_nodes`' arithmetic written in LLVM IR on vectors of 4 doubles (4 nodes at a time,
+    one ``<4 x double>`` per variable: what numba's loop vectoriser was meant to make of
+    :func:`_ideal_nodes_simd`), compiled by llvmlite for this CPU: ``f(tct, d, n, alpha, beta, out)``
+    writes ``sum_i |f_i|^(1/2)`` of node ``g`` to ``out[g]`` (``tct``: ``[variable, order, node]``, ``n``
+    a multiple of 4), the same operations in the same order as :func:`_ideal_nodes` (so the same
+    values).  Returns ``(f, engine)``: the engine must outlive the calls."""
+    import ctypes
+
+    import llvmlite.binding as llvm
+    from llvmlite import ir
+
+    try:
+        llvm.initialize_native_target()
+        llvm.initialize_native_asmprinter()
+    except RuntimeError:  # newer llvmlite initialises itself
+        pass
+    dbl, i64 = ir.DoubleType(), ir.IntType(64)
+    v4 = ir.VectorType(dbl, 4)
+    mod = ir.Module(name="ideal_nodes")
+    mod.triple = llvm.get_process_triple()
+    fn = ir.Function(mod, ir.FunctionType(ir.VoidType(), [dbl.as_pointer(), dbl.as_pointer(), i64, dbl, dbl,
+                                                          dbl.as_pointer()]), name="nodes")
+    tct, dptr, n, alpha, beta, out = fn.args
+    fma = ir.Function(mod, ir.FunctionType(v4, [v4, v4, v4]), name="llvm.fma.v4f64")
+    sqrt = ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.sqrt.v4f64")
+    fabs = ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.fabs.v4f64")
+    entry, loop, body, done = (fn.append_basic_block(name) for name in ("entry", "loop", "body", "done"))
+    b = ir.IRBuilder(entry)
+
+    def splat(x):
+        v = ir.Constant(v4, ir.Undefined)
+        for lane in range(4):
+            v = b.insert_element(v, x, ir.Constant(ir.IntType(32), lane))
+        return v
+
+    def vec(pointer, index):
+        return b.bitcast(b.gep(pointer, [index]), v4.as_pointer())
+
+    va, vb, vba = splat(alpha), splat(beta), splat(b.fdiv(beta, alpha))
+    b.branch(loop)
+    b.position_at_end(loop)
+    g = b.phi(i64)
+    g.add_incoming(ir.Constant(i64, 0), entry)
+    b.cbranch(b.icmp_signed("<", g, n), body, done)
+    b.position_at_end(body)
+
+    def coefficient(v, o):
+        return b.load(vec(tct, b.add(b.mul(ir.Constant(i64, v * (order + 1) + o), n), g)), align=8)
+
+    d = b.load(vec(dptr, g), align=8)
+    st = [coefficient(v, order) for v in range(6)]
+    for o in range(order - 1, -1, -1):
+        st = [b.call(fma, [st[v], d, coefficient(v, o)]) for v in range(6)]
+    c1, s1, c2, s2, p1, p2 = st
+    x = b.fadd(b.fmul(c1, c2), b.fmul(s1, s2))  # fast._parts and fast._field, operation by operation
+    sd = b.fsub(b.fmul(s1, c2), b.fmul(c1, s2))
+    ax = b.fmul(va, x)
+    inv = b.fdiv(ir.Constant(v4, [1.0] * 4), b.fsub(vb, b.fmul(ax, ax)))
+    u = b.fmul(b.fsub(p1, b.fmul(ax, p2)), inv)
+    w = b.fmul(b.fsub(b.fmul(vb, p2), b.fmul(ax, p1)), inv)
+    k = b.fmul(b.fmul(b.fmul(va, sd), u), w)
+    q1 = b.fsub(b.fneg(k), b.fmul(vba, s1))
+    q2 = b.fsub(k, s2)
+    roots = [b.call(sqrt, [b.call(fabs, [f])]) for f in (u, w, q1, q2)]
+    b.store(b.fadd(b.fadd(b.fadd(roots[0], roots[1]), roots[2]), roots[3]), vec(out, g), align=8)
+    g.add_incoming(b.add(g, ir.Constant(i64, 4)), body)
+    b.branch(loop)
+    b.position_at_end(done)
+    b.ret_void()
+    machine = llvm.Target.from_default_triple().create_target_machine(
+        cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(), opt=3)
+    compiled = llvm.parse_assembly(str(mod))
+    compiled.verify()
+    engine = llvm.create_mcjit_compiler(compiled, machine)
+    engine.finalize_object()
+    f = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_double, ctypes.c_double,
+                         ctypes.c_void_p)(engine.get_function_address("nodes"))
+    return f, engine
+
+
 def _best_seconds(fn, repeat=5):
     """The fastest of ``repeat`` calls of ``fn()`` (after one untimed call)."""
     fn()
@@ -1298,6 +1381,24 @@ def part_budget():
     sign_simd_ns = 1e9 * _best_seconds(lambda: _ideal_signs_simd(hinv, ds, xn, tx, tw, ideal_simd, 16), 3) / max(1, len(ds))
     assert np.array_equal(ideal_simd, ideal)
     simd_ms = 1e-6 * (nodes_pt * node_simd_ns + signs.sum() / n_points * sign_simd_ns)
+    # the node arithmetic written for SIMD by hand (LLVM IR), 4 nodes at a time
+    ir_f, _engine = _ir_nodes(samples[0][1].shape[1] - 1)
+    ir_s = 0.0
+    ir_count = 0
+    for pend, tc, d in samples:
+        n4 = len(d) // 4 * 4
+        tct = np.ascontiguousarray(tc[:n4, :, :6].transpose(2, 1, 0))
+        dd = np.ascontiguousarray(d[:n4])
+        roots = np.empty(n4)
+
+        def ir_call():
+            ir_f(tct.ctypes.data, dd.ctypes.data, n4, pend.alpha, pend.beta, roots.ctypes.data)
+
+        ir_s += _best_seconds(ir_call)
+        ir_count += n4
+        want = _ideal_nodes(tc[:n4], dd, wn, pend.alpha, pend.beta)
+        assert abs(np.sum(wn[np.arange(n4) % n_nodes] * roots) / want - 1) < 1e-12
+    node_ir_ns = 1e9 * ir_s / ir_count
     lines.append(f"the arithmetic alone (everything else left out: the walk over the steps, the derivatives at the nodes, "
                  f"which rule applies, the Hermite rule, the careful quadrature without a sign change, and the sign "
                  f"changes' search for more zeros and near-zero minima): at each of the {nodes_pt:.0f} nodes per point "
@@ -1312,7 +1413,9 @@ def part_budget():
                  f"by numba's loop vectoriser, 64 nodes or 16 components at a time (_ideal_nodes_simd, _ideal_signs_simd: "
                  f"the same results, bit for bit for the sign changes, to 1e-12 for the nodes' sum, added in "
                  f"another order), {node_simd_ns:.1f} and {sign_simd_ns:.0f} ns, {simd_ms:.2f} ms per point, "
-                 f"{simd_ms / (0.5 * floor_ms):.2f} of it\n")
+                 f"{simd_ms / (0.5 * floor_ms):.2f} of it; the node arithmetic written by hand in LLVM IR for 4 nodes "
+                 f"at a time (_ir_nodes: <4 x double>, the same values; a call per {len(samples[0][2])} nodes) "
+                 f"{node_ir_ns:.1f} ns per node, {1e-6 * nodes_pt * node_ir_ns:.2f} ms per point\n")
     lines.append(f"careful quadrature in all: {careful_ms:.2f} ms per point; heyoka's bare flow (the floor) "
                  f"{floor_ms:.2f} ms per point, so fast/floor <= 1.5 leaves {0.5 * floor_ms:.2f} ms per point for "
                  f"all of the LD's work (panels, node states, fields, plain and careful quadrature); the panels with "
