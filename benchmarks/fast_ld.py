@@ -48,8 +48,8 @@ budget
     (``_ideal_nodes`` at every node of the base panels, on nodes of real steps; ``_ideal_signs`` for
     every sign change, on the real node data): a bound on what any kernel written as this one is
     (one node, one component at a time) spends beside the bare flow; the same vectorised by numba
-    (``_ideal_nodes_simd``, ``_ideal_signs_simd``), and the nodes' arithmetic written by hand in
-    LLVM IR for 4 nodes at a time (``_ir_nodes``).
+    (``_ideal_nodes_simd``, ``_ideal_signs_simd``) and written by hand in LLVM IR for 4 nodes or
+    components at a time (``_ir_nodes``, ``_ir_signs``).
 rules
     The quadrature's rules on exact trajectories: POINTS' centres and HOLDOUT's integrated by heyoka
     at tolerance 1e-16 at the nodes of the fast mode's sub-panels (rtol 1e-8) and at the points of
@@ -1175,14 +1175,16 @@ def _ideal_signs_simd(minv_t, datas, xn, tx, tw, out, block):
             out[c0 + c] = 0.5 * (r[c] + 1.0) * s1[c] + 0.5 * (1.0 - r[c]) * s2[c]
 
 
-def _ir_nodes(order):
-    """:func:`_ideal_nodes`' arithmetic written in LLVM IR on vectors of 4 doubles (4 nodes at a time,
-    one ``<4 x double>`` per variable: what numba's loop vectoriser was meant to make of
-    :func:`_ideal_nodes_simd`), compiled by llvmlite for this CPU: ``f(tct, d, n, alpha, beta, out)``
-    writes ``sum_i |f_i|^(1/2)`` of node ``g`` to ``out[g]`` (``tct``: ``[variable, order, node]``, ``n``
-    a multiple of 4), the same operations in the same order as :func:`_ideal_nodes` (so the same
-    values).  Returns ``(f, engine)``: the engine must outlive the calls."""
+def _ir_kernel(name, n_pointers, n_doubles, body):
+    """A function ``f(p_1 .. p_n_pointers, n, x_1 .. x_n_doubles)`` (pointers to doubles, an int64
+    count ``n``, a multiple of 4, doubles) compiled by llvmlite for this CPU, whose loop over
+    ``g = 0, 4, ..., n - 4`` runs ``body(b, g, pointers, doubles, t)``, ``b`` an IR builder, ``t`` a
+    namespace of helpers (``v4``, the ``<4 x double>`` type; ``fma``, ``sqrt``, ``fabs`` intrinsics
+    on it; ``vec(pointer, index)``, a ``<4 x double>*`` at ``pointer + index``; ``splat(x)``;
+    ``const(x)``, a constant vector; ``i64``).  Returns ``(f, engine)``: the engine must outlive the
+    calls.  (For :func:`_ir_nodes` and :func:`_ir_signs`: the arithmetic written for SIMD by hand.)"""
     import ctypes
+    import types as pytypes
 
     import llvmlite.binding as llvm
     from llvmlite import ir
@@ -1194,15 +1196,12 @@ def _ir_nodes(order):
         pass
     dbl, i64 = ir.DoubleType(), ir.IntType(64)
     v4 = ir.VectorType(dbl, 4)
-    mod = ir.Module(name="ideal_nodes")
+    mod = ir.Module(name=name)
     mod.triple = llvm.get_process_triple()
-    fn = ir.Function(mod, ir.FunctionType(ir.VoidType(), [dbl.as_pointer(), dbl.as_pointer(), i64, dbl, dbl,
-                                                          dbl.as_pointer()]), name="nodes")
-    tct, dptr, n, alpha, beta, out = fn.args
-    fma = ir.Function(mod, ir.FunctionType(v4, [v4, v4, v4]), name="llvm.fma.v4f64")
-    sqrt = ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.sqrt.v4f64")
-    fabs = ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.fabs.v4f64")
-    entry, loop, body, done = (fn.append_basic_block(name) for name in ("entry", "loop", "body", "done"))
+    fn = ir.Function(mod, ir.FunctionType(ir.VoidType(), [dbl.as_pointer()] * n_pointers + [i64] + [dbl] * n_doubles),
+                     name=name)
+    pointers, n, doubles = fn.args[:n_pointers], fn.args[n_pointers], fn.args[n_pointers + 1:]
+    entry, loop, block, done = (fn.append_basic_block(label) for label in ("entry", "loop", "block", "done"))
     b = ir.IRBuilder(entry)
 
     def splat(x):
@@ -1211,37 +1210,22 @@ def _ir_nodes(order):
             v = b.insert_element(v, x, ir.Constant(ir.IntType(32), lane))
         return v
 
-    def vec(pointer, index):
-        return b.bitcast(b.gep(pointer, [index]), v4.as_pointer())
-
-    va, vb, vba = splat(alpha), splat(beta), splat(b.fdiv(beta, alpha))
+    t = pytypes.SimpleNamespace(
+        v4=v4, i64=i64, splat=splat, const=lambda x: ir.Constant(v4, [float(x)] * 4),
+        fma=ir.Function(mod, ir.FunctionType(v4, [v4, v4, v4]), name="llvm.fma.v4f64"),
+        sqrt=ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.sqrt.v4f64"),
+        fabs=ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.fabs.v4f64"),
+        vec=lambda pointer, index: b.bitcast(b.gep(pointer, [index]), v4.as_pointer()), n=n)
+    t.setup = {}  # what body computes once, in the entry block, on its first call
+    body(b, None, pointers, doubles, t)
     b.branch(loop)
     b.position_at_end(loop)
     g = b.phi(i64)
     g.add_incoming(ir.Constant(i64, 0), entry)
-    b.cbranch(b.icmp_signed("<", g, n), body, done)
-    b.position_at_end(body)
-
-    def coefficient(v, o):
-        return b.load(vec(tct, b.add(b.mul(ir.Constant(i64, v * (order + 1) + o), n), g)), align=8)
-
-    d = b.load(vec(dptr, g), align=8)
-    st = [coefficient(v, order) for v in range(6)]
-    for o in range(order - 1, -1, -1):
-        st = [b.call(fma, [st[v], d, coefficient(v, o)]) for v in range(6)]
-    c1, s1, c2, s2, p1, p2 = st
-    x = b.fadd(b.fmul(c1, c2), b.fmul(s1, s2))  # fast._parts and fast._field, operation by operation
-    sd = b.fsub(b.fmul(s1, c2), b.fmul(c1, s2))
-    ax = b.fmul(va, x)
-    inv = b.fdiv(ir.Constant(v4, [1.0] * 4), b.fsub(vb, b.fmul(ax, ax)))
-    u = b.fmul(b.fsub(p1, b.fmul(ax, p2)), inv)
-    w = b.fmul(b.fsub(b.fmul(vb, p2), b.fmul(ax, p1)), inv)
-    k = b.fmul(b.fmul(b.fmul(va, sd), u), w)
-    q1 = b.fsub(b.fneg(k), b.fmul(vba, s1))
-    q2 = b.fsub(k, s2)
-    roots = [b.call(sqrt, [b.call(fabs, [f])]) for f in (u, w, q1, q2)]
-    b.store(b.fadd(b.fadd(b.fadd(roots[0], roots[1]), roots[2]), roots[3]), vec(out, g), align=8)
-    g.add_incoming(b.add(g, ir.Constant(i64, 4)), body)
+    b.cbranch(b.icmp_signed("<", g, n), block, done)
+    b.position_at_end(block)
+    body(b, g, pointers, doubles, t)
+    g.add_incoming(b.add(g, ir.Constant(i64, 4)), block)
     b.branch(loop)
     b.position_at_end(done)
     b.ret_void()
@@ -1251,9 +1235,97 @@ def _ir_nodes(order):
     compiled.verify()
     engine = llvm.create_mcjit_compiler(compiled, machine)
     engine.finalize_object()
-    f = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_double, ctypes.c_double,
-                         ctypes.c_void_p)(engine.get_function_address("nodes"))
+    f = ctypes.CFUNCTYPE(None, *([ctypes.c_void_p] * n_pointers + [ctypes.c_int64] + [ctypes.c_double] * n_doubles))(
+        engine.get_function_address(name))
     return f, engine
+
+
+def _ir_nodes(order):
+    """:func:`_ideal_nodes`' arithmetic written in LLVM IR on vectors of 4 doubles (4 nodes at a time,
+    one ``<4 x double>`` per variable: what numba's loop vectoriser was meant to make of
+    :func:`_ideal_nodes_simd`; :func:`_ir_kernel`): ``f(tct, d, out, n, alpha, beta)`` writes
+    ``sum_i |f_i|^(1/2)`` of node ``g`` to ``out[g]`` (``tct``: ``[variable, order, node]``), the same
+    operations in the same order as :func:`_ideal_nodes` (so the same values)."""
+
+    def body(b, g, pointers, doubles, t):
+        tct, dptr, out = pointers
+        alpha, beta = doubles
+        if g is None:
+            t.setup.update(va=t.splat(alpha), vb=t.splat(beta), vba=t.splat(b.fdiv(beta, alpha)))
+            return
+        va, vb, vba = t.setup["va"], t.setup["vb"], t.setup["vba"]
+
+        def coefficient(v, o):
+            return b.load(t.vec(tct, b.add(b.mul(t.i64(v * (order + 1) + o), t.n), g)), align=8)
+
+        d = b.load(t.vec(dptr, g), align=8)
+        st = [coefficient(v, order) for v in range(6)]
+        for o in range(order - 1, -1, -1):
+            st = [b.call(t.fma, [st[v], d, coefficient(v, o)]) for v in range(6)]
+        c1, s1, c2, s2, p1, p2 = st
+        x = b.fadd(b.fmul(c1, c2), b.fmul(s1, s2))  # fast._parts and fast._field, operation by operation
+        sd = b.fsub(b.fmul(s1, c2), b.fmul(c1, s2))
+        ax = b.fmul(va, x)
+        inv = b.fdiv(t.const(1.0), b.fsub(vb, b.fmul(ax, ax)))
+        u = b.fmul(b.fsub(p1, b.fmul(ax, p2)), inv)
+        w = b.fmul(b.fsub(b.fmul(vb, p2), b.fmul(ax, p1)), inv)
+        k = b.fmul(b.fmul(b.fmul(va, sd), u), w)
+        q1 = b.fsub(b.fneg(k), b.fmul(vba, s1))
+        q2 = b.fsub(k, s2)
+        roots = [b.call(t.sqrt, [b.call(t.fabs, [f])]) for f in (u, w, q1, q2)]
+        b.store(b.fadd(b.fadd(b.fadd(roots[0], roots[1]), roots[2]), roots[3]), t.vec(out, g), align=8)
+
+    return _ir_kernel("ideal_nodes", 3, 2, body)
+
+
+def _ir_signs(minv_t, xn, tx, tw):
+    """:func:`_ideal_signs`' arithmetic written in LLVM IR on vectors of 4 doubles (4 components at a
+    time; :func:`_ir_kernel`), the rules and the interpolation matrix as constants:
+    ``f(dt, out, n)``, ``dt`` the node data as ``[datum, component]``; the same operations in the same
+    order as :func:`_ideal_signs` (so the same results, bit for bit)."""
+    nd, nq, n_nodes = minv_t.shape[0], tx.shape[1], xn.size
+
+    def body(b, g, pointers, doubles, t):
+        if g is None:
+            return
+        dt, out = pointers
+        c = t.const
+
+        def select_if(cond, x, y):
+            return b.select(cond, x, y)
+
+        dm = [b.load(t.vec(dt, b.add(b.mul(t.i64(m), t.n), g)), align=8) for m in range(nd)]
+        coef = [c(0.0)] * nd
+        for m in range(nd):
+            coef = [b.call(t.fma, [c(minv_t[m, k]), dm[m], coef[k]]) for k in range(nd)]
+        a, bb, fa, fb = c(-1.0), c(1.0), c(-1.0), c(1.0)
+        for m in range(n_nodes - 2, -1, -1):  # downwards: the first pair with a sign change wins
+            change = b.xor(b.fcmp_ordered(">", dm[m], c(0.0)), b.fcmp_ordered(">", dm[m + 1], c(0.0)))
+            a, bb = select_if(change, c(xn[m]), a), select_if(change, c(xn[m + 1]), bb)
+            fa, fb = select_if(change, dm[m], fa), select_if(change, dm[m + 1], fb)
+        r = b.fsub(a, b.fdiv(b.fmul(fa, b.fsub(bb, a)), b.fsub(fb, fa)))
+        for _ in range(3):
+            fx, dx = coef[nd - 1], c(0.0)
+            for k in range(nd - 2, -1, -1):
+                dx = b.call(t.fma, [dx, r, fx])
+                fx = b.call(t.fma, [fx, r, coef[k]])
+            x = b.fsub(r, b.fdiv(fx, dx))
+            x = select_if(b.fcmp_ordered(">", a, x), a, x)  # Python's max(x, a), then min(., b)
+            r = select_if(b.fcmp_ordered("<", bb, x), bb, x)
+        h1 = b.fmul(c(0.5), b.fadd(r, c(1.0)))
+        h2 = b.fmul(c(0.5), b.fsub(c(1.0), r))
+        xs = [b.fadd(c(-1.0), b.fmul(h1, c(tx[2, m] + 1.0))) for m in range(nq)]
+        xs += [b.fadd(r, b.fmul(h2, c(tx[1, m] + 1.0))) for m in range(nq)]
+        fs = [coef[nd - 1]] * (2 * nq)
+        for k in range(nd - 2, -1, -1):
+            fs = [b.call(t.fma, [fs[m], xs[m], coef[k]]) for m in range(2 * nq)]
+        s1 = s2 = c(0.0)
+        for m in range(nq):
+            s1 = b.call(t.fma, [c(tw[2, m]), b.call(t.sqrt, [b.call(t.fabs, [fs[m]])]), s1])
+            s2 = b.call(t.fma, [c(tw[1, m]), b.call(t.sqrt, [b.call(t.fabs, [fs[nq + m]])]), s2])
+        b.store(b.fadd(b.fmul(h1, s1), b.fmul(h2, s2)), t.vec(out, g), align=8)
+
+    return _ir_kernel("ideal_signs", 2, 0, body)
 
 
 def _best_seconds(fn, repeat=5):
@@ -1381,7 +1453,7 @@ def part_budget():
     sign_simd_ns = 1e9 * _best_seconds(lambda: _ideal_signs_simd(hinv, ds, xn, tx, tw, ideal_simd, 16), 3) / max(1, len(ds))
     assert np.array_equal(ideal_simd, ideal)
     simd_ms = 1e-6 * (nodes_pt * node_simd_ns + signs.sum() / n_points * sign_simd_ns)
-    # the node arithmetic written for SIMD by hand (LLVM IR), 4 nodes at a time
+    # the same arithmetic written for SIMD by hand (LLVM IR), 4 nodes or components at a time
     ir_f, _engine = _ir_nodes(samples[0][1].shape[1] - 1)
     ir_s = 0.0
     ir_count = 0
@@ -1392,13 +1464,20 @@ def part_budget():
         roots = np.empty(n4)
 
         def ir_call():
-            ir_f(tct.ctypes.data, dd.ctypes.data, n4, pend.alpha, pend.beta, roots.ctypes.data)
+            ir_f(tct.ctypes.data, dd.ctypes.data, roots.ctypes.data, n4, pend.alpha, pend.beta)
 
         ir_s += _best_seconds(ir_call)
         ir_count += n4
         want = _ideal_nodes(tc[:n4], dd, wn, pend.alpha, pend.beta)
         assert abs(np.sum(wn[np.arange(n4) % n_nodes] * roots) / want - 1) < 1e-12
     node_ir_ns = 1e9 * ir_s / ir_count
+    ir_g, _engine2 = _ir_signs(hinv, xn, tx, tw)
+    n4 = len(ds) // 4 * 4
+    dst = np.ascontiguousarray(ds[:n4].T)  # [datum, component]: the layout a generated kernel would write
+    ideal_ir = np.empty(n4)
+    sign_ir_ns = 1e9 * _best_seconds(lambda: ir_g(dst.ctypes.data, ideal_ir.ctypes.data, n4), 3) / max(1, n4)
+    assert np.array_equal(ideal_ir, ideal[:n4])
+    ir_ms = 1e-6 * (nodes_pt * node_ir_ns + signs.sum() / n_points * sign_ir_ns)
     lines.append(f"the arithmetic alone (everything else left out: the walk over the steps, the derivatives at the nodes, "
                  f"which rule applies, the Hermite rule, the careful quadrature without a sign change, and the sign "
                  f"changes' search for more zeros and near-zero minima): at each of the {nodes_pt:.0f} nodes per point "
@@ -1413,9 +1492,10 @@ def part_budget():
                  f"by numba's loop vectoriser, 64 nodes or 16 components at a time (_ideal_nodes_simd, _ideal_signs_simd: "
                  f"the same results, bit for bit for the sign changes, to 1e-12 for the nodes' sum, added in "
                  f"another order), {node_simd_ns:.1f} and {sign_simd_ns:.0f} ns, {simd_ms:.2f} ms per point, "
-                 f"{simd_ms / (0.5 * floor_ms):.2f} of it; the node arithmetic written by hand in LLVM IR for 4 nodes "
-                 f"at a time (_ir_nodes: <4 x double>, the same values; a call per {len(samples[0][2])} nodes) "
-                 f"{node_ir_ns:.1f} ns per node, {1e-6 * nodes_pt * node_ir_ns:.2f} ms per point\n")
+                 f"{simd_ms / (0.5 * floor_ms):.2f} of it; written by hand in LLVM IR for 4 nodes or components at "
+                 f"a time (_ir_nodes, _ir_signs: <4 x double>, the same values; a call per {len(samples[0][2])} nodes "
+                 f"or per all the sign changes, their data laid out by component), {node_ir_ns:.1f} and "
+                 f"{sign_ir_ns:.0f} ns, {ir_ms:.2f} ms per point, {ir_ms / (0.5 * floor_ms):.2f} of it\n")
     lines.append(f"careful quadrature in all: {careful_ms:.2f} ms per point; heyoka's bare flow (the floor) "
                  f"{floor_ms:.2f} ms per point, so fast/floor <= 1.5 leaves {0.5 * floor_ms:.2f} ms per point for "
                  f"all of the LD's work (panels, node states, fields, plain and careful quadrature); the panels with "
