@@ -1072,7 +1072,8 @@ def _ideal_signs(minv_t, datas, xn, tx, tw, out):
 def _ideal_nodes_simd(tct, d, wn, alpha, beta, block):
     """:func:`_ideal_nodes` vectorised across nodes: ``block`` nodes at a time, every operation a loop
     over them (numba's loop vectoriser; the block a run-time value, so that LLVM does not unroll the
-    loops instead; one array per variable: with a 2-D array of them the loops ran twice as slow);
+    loops instead; a 1-D view per variable: indexed as one 2-D array in the loops, ``st[v, g]``,
+    they ran twice as slow);
     ``tct``: :func:`_node_samples`' coefficients as ``[variable, order, node]``."""
     order = tct.shape[1] - 1
     n = d.size
@@ -1118,8 +1119,8 @@ def _ideal_signs_simd(minv_t, datas, xn, tx, tw, out, block):
     coef = np.empty((nd, block))
     xs = np.empty((2 * nq, block))
     fs = np.empty((2 * nq, block))
-    # one array per quantity: as rows of one 2-D array (which LLVM cannot tell apart) they took 135 ns
-    # per component instead of 117
+    # one array per quantity: as row views of one 2-D array they took 135 ns per component instead
+    # of 117 (cause not found)
     a, b, fa, fb, r = np.empty(block), np.empty(block), np.empty(block), np.empty(block), np.empty(block)
     fx, dx, s1, s2 = np.empty(block), np.empty(block), np.empty(block), np.empty(block)
     for c0 in range(0, datas.shape[0], block):
@@ -1290,10 +1291,6 @@ def _ir_signs(minv_t, xn, tx, tw):
             return
         dt, out = pointers
         c = t.const
-
-        def select_if(cond, x, y):
-            return b.select(cond, x, y)
-
         dm = [b.load(t.vec(dt, b.add(b.mul(t.i64(m), t.n), g)), align=8) for m in range(nd)]
         coef = [c(0.0)] * nd
         for m in range(nd):
@@ -1301,8 +1298,8 @@ def _ir_signs(minv_t, xn, tx, tw):
         a, bb, fa, fb = c(-1.0), c(1.0), c(-1.0), c(1.0)
         for m in range(n_nodes - 2, -1, -1):  # downwards: the first pair with a sign change wins
             change = b.xor(b.fcmp_ordered(">", dm[m], c(0.0)), b.fcmp_ordered(">", dm[m + 1], c(0.0)))
-            a, bb = select_if(change, c(xn[m]), a), select_if(change, c(xn[m + 1]), bb)
-            fa, fb = select_if(change, dm[m], fa), select_if(change, dm[m + 1], fb)
+            a, bb = b.select(change, c(xn[m]), a), b.select(change, c(xn[m + 1]), bb)
+            fa, fb = b.select(change, dm[m], fa), b.select(change, dm[m + 1], fb)
         r = b.fsub(a, b.fdiv(b.fmul(fa, b.fsub(bb, a)), b.fsub(fb, fa)))
         for _ in range(3):
             fx, dx = coef[nd - 1], c(0.0)
@@ -1310,8 +1307,8 @@ def _ir_signs(minv_t, xn, tx, tw):
                 dx = b.call(t.fma, [dx, r, fx])
                 fx = b.call(t.fma, [fx, r, coef[k]])
             x = b.fsub(r, b.fdiv(fx, dx))
-            x = select_if(b.fcmp_ordered(">", a, x), a, x)  # Python's max(x, a), then min(., b)
-            r = select_if(b.fcmp_ordered("<", bb, x), bb, x)
+            x = b.select(b.fcmp_ordered(">", a, x), a, x)  # Python's max(x, a), then min(., b)
+            r = b.select(b.fcmp_ordered("<", bb, x), bb, x)
         h1 = b.fmul(c(0.5), b.fadd(r, c(1.0)))
         h2 = b.fmul(c(0.5), b.fsub(c(1.0), r))
         xs = [b.fadd(c(-1.0), b.fmul(h1, c(tx[2, m] + 1.0))) for m in range(nq)]
