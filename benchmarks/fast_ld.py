@@ -49,7 +49,9 @@ budget
     every sign change, on the real node data): a bound on what any kernel written as this one is
     (one node, one component at a time) spends beside the bare flow; the same vectorised by numba
     (``_ideal_nodes_simd``, ``_ideal_signs_simd``) and written by hand in LLVM IR for 4 nodes or
-    components at a time (``_ir_nodes``, ``_ir_signs``).
+    components at a time (``_ir_nodes``, ``_ir_signs``); and the fields, the choice of rule and the
+    plain and Hermite rules of a panel's four lanes at once in LLVM IR (``_ir_lanes``) against the
+    kernel's own functions (``_lane_values``), on batches of four of each point's trajectories.
 rules
     The quadrature's rules on exact trajectories: POINTS' centres and HOLDOUT's integrated by heyoka
     at tolerance 1e-16 at the nodes of the fast mode's sub-panels (rtol 1e-8) and at the points of
@@ -861,11 +863,33 @@ def part_classification(n_class):
     write("classification", lines)
 
 
+@numba.njit(error_model="numpy", inline="always")
+def _rule_of(fv, i, j, n_nodes, kappa, lam):
+    """The rule the kernel ``fast._panels_sized`` gives component ``i`` of lane ``j`` (``fv``: the field
+    at the nodes, ``fast._node_fields``): 0 the plain rule, 1 the Hermite rule, 2 the careful
+    quadrature (a sign change among the nodes, or min|f| < ``lam`` max|f|; the Hermite rule if
+    min|f| < ``kappa`` max|f|).  The kernel's test written again (the kernel keeps it inline): it
+    must change with the kernel's."""
+    lo = np.inf
+    hi = 0.0
+    pos = False
+    neg = False
+    for m in range(n_nodes):
+        a = fv[i, m, j]
+        pos = pos or a > 0.0
+        neg = neg or a < 0.0
+        lo = min(lo, abs(a))
+        hi = max(hi, abs(a))
+    if (pos and neg) or lo < lam * hi:
+        return 2
+    return 1 if lo < kappa * hi else 0
+
+
 @numba.njit(error_model="numpy")
 def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa, lam):
     """The field's components on each panel of one trajectory (``st``: the states at the nodes,
-    (n_panels * n_nodes, 6, 1)), as the kernel's ``fast._panels_sized`` sorts them (its test,
-    written again here: the kernel keeps it inline): the number that take the plain rule; the
+    (n_panels * n_nodes, 6, 1)), as the kernel's ``fast._panels_sized`` sorts them (its test:
+    :func:`_rule_of`): the number that take the plain rule; the
     node values and derivatives d/dx of those that take the Hermite rule (``fast._hermite_rule``),
     as arrays (1, n_nodes, count) in that function's layout; the Hermite data (values, then
     derivatives) of the others, for the careful quadrature, with a flag for a sign change among
@@ -885,8 +909,6 @@ def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa, lam):
     for k in range(n_panels):
         fast._node_fields(st, k * n_nodes, n_nodes, alpha, beta, np.array([half]), fv, dfv)
         for i in range(4):
-            lo = np.inf
-            hi = 0.0
             pos = False
             neg = False
             for m in range(n_nodes):
@@ -895,15 +917,14 @@ def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa, lam):
                 last[i] = a if a != 0.0 else last[i]
                 pos = pos or a > 0.0
                 neg = neg or a < 0.0
-                lo = min(lo, abs(a))
-                hi = max(hi, abs(a))
-            if (pos and neg) or lo < lam * hi:
+            kind = _rule_of(fv, i, 0, n_nodes, kappa, lam)
+            if kind == 2:
                 for m in range(n_nodes):
                     datas[nc, m] = fv[i, m, 0]
                     datas[nc, n_nodes + m] = dfv[i, m, 0]
                 sign[nc] = pos and neg
                 nc += 1
-            elif lo < kappa * hi:
+            elif kind == 1:
                 for m in range(n_nodes):
                     hf[0, m, nh] = fv[i, m, 0]
                     hd[0, m, nh] = dfv[i, m, 0]
@@ -1325,6 +1346,111 @@ def _ir_signs(minv_t, xn, tx, tw):
     return _ir_kernel("ideal_signs", 2, 0, body)
 
 
+@numba.njit(error_model="numpy")
+def _lane_values(st, n_panels, half, n_nodes, alpha, beta, kappa, lam, wn, hx, hw, out):
+    """Per panel and lane of a batch (``st``: node states, (n_panels * n_nodes, 6, lanes)), the sum over
+    the components that do not take the careful quadrature of half the panel width times their
+    integral, as the kernel ``fast._panels_sized`` computes them (``fast._node_fields``, its routing
+    test as :func:`_rule_of` writes it again, the plain rule, ``fast._hermite_rule``; a careful
+    component adds ``half * 0``), to ``out[k, j]``: the reference of :func:`_ir_lanes`."""
+    lanes = st.shape[2]
+    fv = np.empty((4, n_nodes, lanes))
+    dfv = np.empty((4, n_nodes, lanes))
+    hv = np.empty(2 * n_nodes)
+    halves = np.full(lanes, half)
+    for k in range(n_panels):
+        fast._node_fields(st, k * n_nodes, n_nodes, alpha, beta, halves, fv, dfv)
+        for j in range(lanes):
+            a_j = 0.0
+            for i in range(4):
+                kind = _rule_of(fv, i, j, n_nodes, kappa, lam)
+                if kind == 2:
+                    value = 0.0
+                elif kind == 1:
+                    value = fast._hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, 0.5, hv)
+                else:
+                    value = 0.0
+                    for m in range(n_nodes):
+                        value += wn[m] * math.sqrt(abs(fv[i, m, j]))
+                a_j += half * value
+            out[k, j] = a_j
+
+
+def _ir_lanes(wn, hx, hw):
+    """:func:`_lane_values` for 4 lanes written in LLVM IR (:func:`_ir_kernel`), one ``<4 x double>``
+    per quantity, the four lanes side by side: ``f(st, halves, out, 4 * n_panels, alpha, beta, kappa,
+    lam)`` (``st`` as :func:`_lane_values` takes it, lanes = 4; ``halves``, ``out``: (n_panels, 4)) the
+    fields and their derivatives at the nodes (``fast._node_fields``' operations), the routing test,
+    both the plain and the Hermite rule of every component, and the one the test picks kept (a
+    select, no branch); the same operations in the same order as the kernel's, so the same values."""
+    n_nodes = wn.size
+    nh = 2 * n_nodes
+
+    def body(b, g, pointers, doubles, t):
+        st, halves, out = pointers
+        alpha, beta, kappa, lam = doubles
+        c = t.const
+        if g is None:
+            t.setup.update(va=t.splat(alpha), vb=t.splat(beta), vba=t.splat(b.fdiv(beta, alpha)), vk=t.splat(kappa),
+                           vl=t.splat(lam))
+            return
+        va, vb, vba, vk, vl = (t.setup[key] for key in ("va", "vb", "vba", "vk", "vl"))
+        base = b.mul(g, t.i64(6 * n_nodes))  # g = 4 k: panel k's rows start at element 24 n_nodes k
+        half = b.load(t.vec(halves, g), align=8)
+        fv = [[None] * n_nodes for _ in range(4)]
+        dfv = [[None] * n_nodes for _ in range(4)]
+        for m in range(n_nodes):
+            c1, s1, c2, s2, p1, p2 = (b.load(t.vec(st, b.add(base, t.i64(24 * m + 4 * v))), align=8) for v in range(6))
+            x = b.fadd(b.fmul(c1, c2), b.fmul(s1, s2))  # fast._parts
+            s = b.fsub(b.fmul(s1, c2), b.fmul(c1, s2))
+            ax = b.fmul(va, x)
+            inv = b.fdiv(c(1.0), b.fsub(vb, b.fmul(ax, ax)))
+            u = b.fmul(b.fsub(p1, b.fmul(ax, p2)), inv)
+            v = b.fmul(b.fsub(b.fmul(vb, p2), b.fmul(ax, p1)), inv)
+            k = b.fmul(b.fmul(b.fmul(va, s), u), v)
+            q1 = b.fsub(b.fneg(k), b.fmul(vba, s1))
+            q2 = b.fsub(k, s2)
+            w = b.fsub(u, v)  # fast._node_fields' derivatives
+            xd = b.fmul(b.fneg(s), w)
+            sd = b.fmul(x, w)
+            dd = b.fmul(b.fmul(b.fmul(c(-2.0), va), ax), xd)
+            ud = b.fmul(b.fsub(b.fsub(q1, b.fmul(va, b.fadd(b.fmul(xd, p2), b.fmul(x, q2)))), b.fmul(u, dd)), inv)
+            vd = b.fmul(b.fsub(b.fsub(b.fmul(vb, q2), b.fmul(va, b.fadd(b.fmul(xd, p1), b.fmul(x, q1)))),
+                               b.fmul(v, dd)), inv)
+            kd = b.fmul(va, b.fadd(b.fadd(b.fmul(b.fmul(sd, u), v), b.fmul(b.fmul(s, ud), v)), b.fmul(b.fmul(s, u), vd)))
+            fv[0][m], fv[1][m], fv[2][m], fv[3][m] = u, v, q1, q2
+            dfv[0][m], dfv[1][m] = b.fmul(ud, half), b.fmul(vd, half)
+            dfv[2][m] = b.fmul(b.fsub(b.fneg(kd), b.fmul(b.fmul(vba, c1), u)), half)
+            dfv[3][m] = b.fmul(b.fsub(kd, b.fmul(c2, v)), half)
+        acc = c(0.0)
+        for i in range(4):
+            f, df = fv[i], dfv[i]
+            ab = [b.call(t.fabs, [f[m]]) for m in range(n_nodes)]
+            lo, hi = ab[0], ab[0]
+            pos, neg = b.fcmp_ordered(">", f[0], c(0.0)), b.fcmp_ordered("<", f[0], c(0.0))
+            for m in range(1, n_nodes):
+                lo = b.select(b.fcmp_ordered("<", ab[m], lo), ab[m], lo)
+                hi = b.select(b.fcmp_ordered(">", ab[m], hi), ab[m], hi)
+                pos = b.or_(pos, b.fcmp_ordered(">", f[m], c(0.0)))
+                neg = b.or_(neg, b.fcmp_ordered("<", f[m], c(0.0)))
+            plain = c(0.0)
+            for m in range(n_nodes):
+                plain = b.fadd(plain, b.fmul(c(wn[m]), b.call(t.sqrt, [ab[m]])))
+            hv = [c(0.0)] * nh
+            for q in range(n_nodes):
+                hv = [b.call(t.fma, [c(hx[q, mm]), f[q], hv[mm]]) for mm in range(nh)]
+                hv = [b.call(t.fma, [c(hx[n_nodes + q, mm]), df[q], hv[mm]]) for mm in range(nh)]
+            herm = c(0.0)
+            for mm in range(nh):
+                herm = b.call(t.fma, [c(hw[mm]), b.call(t.sqrt, [b.call(t.fabs, [hv[mm]])]), herm])
+            careful = b.or_(b.and_(pos, neg), b.fcmp_ordered("<", lo, b.fmul(vl, hi)))
+            value = b.select(careful, c(0.0), b.select(b.fcmp_ordered("<", lo, b.fmul(vk, hi)), herm, plain))
+            acc = b.fadd(acc, b.fmul(half, value))
+        b.store(acc, t.vec(out, g), align=8)
+
+    return _ir_kernel("lanes", 3, 4, body)
+
+
 def _best_seconds(fn, repeat=5):
     """The fastest of ``repeat`` calls of ``fn()`` (after one untimed call)."""
     fn()
@@ -1352,7 +1478,7 @@ def part_budget():
     hv = np.empty(2 * n_nodes)
     chunk = 4 * fast.BATCH  # the kernel's careful batches: the components of one panel of every lane
     ws = Q.workspace(chunk, 2 * n_nodes, n_nodes, n_jacobi)
-    datas, values, signs, items, hfs, hds, samples = [], [], [], [], [], [], []
+    datas, values, signs, items, hfs, hds, samples, lane_batches = [], [], [], [], [], [], [], []
     plain = total = zeros = 0
     floor_s = fast_s = 0.0
     warm_up(("fast",))
@@ -1370,6 +1496,7 @@ def part_budget():
             n_panels, widths = fast._panel_grid(steps, TAU, min(TAU, fast.PILOT_TIME), panel_steps, fast.PANEL_QUANTUM)
             n_pan, width, scale = int(n_panels[0]), float(widths[0]), float(scales[0])
             grid = (np.arange(n_pan)[:, None] * width + 0.5 * width * (xn[None, :] + 1.0)).ravel()
+            lanes4 = []  # the point's first four trajectories, on its centre's panels: one batch of lanes
             for s in five:
                 y0 = [math.cos(s[0]), math.sin(s[0]), math.cos(s[1]), math.sin(s[1]), s[2] / scale, s[3] / scale]
                 ta = hy.taylor_adaptive(fast._system(hy), y0, pars=[pend.alpha, pend.beta, scale],
@@ -1382,6 +1509,8 @@ def part_budget():
                 st = np.empty((grid.size, 6, 1))
                 st[:, :, 0] = out
                 st[:, 4:, 0] *= scale
+                if len(lanes4) < 4:
+                    lanes4.append(st[:, :, 0])
                 n_plain, hf, hd, d, sg, n_zeros = _panel_components(st, n_pan, n_nodes, pend.alpha, pend.beta,
                                                                     0.5 * width, fast.KAPPA, fast.KAPPA_HERMITE)
                 it = np.empty(len(d), dtype=np.int64)
@@ -1396,6 +1525,8 @@ def part_budget():
                 hfs.append(hf)
                 hds.append(hd)
                 items.append(it)
+            if len(lanes4) == 4:
+                lane_batches.append((pend, np.ascontiguousarray(np.stack(lanes4, axis=2)), n_pan, 0.5 * width))
     datas, values, signs, items = (np.concatenate(datas), np.concatenate(values), np.concatenate(signs),
                                    np.concatenate(items))
     hf, hd = np.concatenate(hfs, axis=2), np.concatenate(hds, axis=2)
@@ -1475,6 +1606,27 @@ def part_budget():
     sign_ir_ns = 1e9 * _best_seconds(lambda: ir_g(dst.ctypes.data, ideal_ir.ctypes.data, n4), 3) / max(1, n4)
     assert np.array_equal(ideal_ir, ideal[:n4])
     ir_ms = 1e-6 * (nodes_pt * node_ir_ns + signs.sum() / n_points * sign_ir_ns)
+    # the fields, routing, plain and Hermite rules of a panel's four lanes at once, in LLVM IR, against
+    # the kernel's own functions on the same batches
+    ir_l, _engine3 = _ir_lanes(wn, hx, hw)
+    lane_s = lane_ref_s = 0.0
+    lane_panels = 0
+    for pend, st4, n_pan, half in lane_batches:
+        halves = np.full((n_pan, 4), half)
+        got = np.empty((n_pan, 4))
+        want = np.empty((n_pan, 4))
+
+        def lanes_ir():
+            ir_l(st4.ctypes.data, halves.ctypes.data, got.ctypes.data, 4 * n_pan, pend.alpha, pend.beta, fast.KAPPA,
+                 fast.KAPPA_HERMITE)
+
+        lane_s += _best_seconds(lanes_ir, 3)
+        lane_ref_s += _best_seconds(lambda: _lane_values(st4, n_pan, half, n_nodes, pend.alpha, pend.beta, fast.KAPPA,
+                                                         fast.KAPPA_HERMITE, wn, hx, hw, want), 3)
+        assert np.array_equal(got, want)
+        lane_panels += 4 * n_pan
+    lane_ns, lane_ref_ns = 1e9 * lane_s / lane_panels, 1e9 * lane_ref_s / lane_panels
+    lanes_pt = total / 4 / n_points
     lines.append(f"the arithmetic alone (everything else left out: the walk over the steps, the derivatives at the nodes, "
                  f"which rule applies, the Hermite rule, the careful quadrature without a sign change, and the sign "
                  f"changes' search for more zeros and near-zero minima): at each of the {nodes_pt:.0f} nodes per point "
@@ -1493,6 +1645,14 @@ def part_budget():
                  f"a time (_ir_nodes, _ir_signs: <4 x double>, the same values; a call per {len(samples[0][2])} nodes "
                  f"or per all the sign changes, their data laid out by component), {node_ir_ns:.1f} and "
                  f"{sign_ir_ns:.0f} ns, {ir_ms:.2f} ms per point, {ir_ms / (0.5 * floor_ms):.2f} of it\n")
+    lines.append(f"the fields and their derivatives at the nodes, the choice of rule and the plain and Hermite rules "
+                 f"(the careful components left out), per panel and lane of {len(lane_batches)} batches of 4 "
+                 f"trajectories on their centre's panels: with the kernel's functions (_lane_values: fast._node_fields, "
+                 f"the routing test, fast._hermite_rule) {lane_ref_ns:.0f} ns, {1e-6 * lanes_pt * lane_ref_ns:.2f} ms per "
+                 f"point; written in LLVM IR with the four lanes in one AVX2 register (_ir_lanes: both rules computed, "
+                 f"the chosen one kept; the same values bit for bit on every panel) {lane_ns:.0f} ns, "
+                 f"{1e-6 * lanes_pt * lane_ns:.2f} ms per point ({lanes_pt:.0f} panels per point and lane, base "
+                 f"panels)\n")
     lines.append(f"careful quadrature in all: {careful_ms:.2f} ms per point; heyoka's bare flow (the floor) "
                  f"{floor_ms:.2f} ms per point, so fast/floor <= 1.5 leaves {0.5 * floor_ms:.2f} ms per point for "
                  f"all of the LD's work (panels, node states, fields, plain and careful quadrature); the panels with "
