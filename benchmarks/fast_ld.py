@@ -1642,7 +1642,8 @@ def part_budget():
                  f"the same results, bit for bit for the sign changes, to 1e-12 for the nodes' sum, added in "
                  f"another order), {node_simd_ns:.1f} and {sign_simd_ns:.0f} ns, {simd_ms:.2f} ms per point, "
                  f"{simd_ms / (0.5 * floor_ms):.2f} of it; written by hand in LLVM IR for 4 nodes or components at "
-                 f"a time (_ir_nodes, _ir_signs: <4 x double>, the same values; a call per {len(samples[0][2])} nodes "
+                 f"a time (_ir_nodes, _ir_signs: <4 x double>, the same results, bit for bit for the sign changes, to "
+                 f"1e-12 for the nodes' sum; a call per {len(samples[0][2])} nodes "
                  f"or per all the sign changes, their data laid out by component), {node_ir_ns:.1f} and "
                  f"{sign_ir_ns:.0f} ns, {ir_ms:.2f} ms per point, {ir_ms / (0.5 * floor_ms):.2f} of it\n")
     lines.append(f"the fields and their derivatives at the nodes, the choice of rule and the plain and Hermite rules "
