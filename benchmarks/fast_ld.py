@@ -1262,6 +1262,20 @@ def _ir_kernel(name, n_pointers, n_doubles, body):
     return f, engine
 
 
+def _ir_field(b, t, va, vb, vba, c1, s1, c2, s2, p1, p2):
+    """The vector field in IR (builder ``b``, helpers ``t`` of :func:`_ir_kernel`; ``va``, ``vb``,
+    ``vba``: alpha, beta and beta / alpha splatted) with ``fast._parts``' and ``fast._field``'s
+    operations in their order: ``(x, s, alpha x, 1/D, u, v, k, p1', p2')``."""
+    x = b.fadd(b.fmul(c1, c2), b.fmul(s1, s2))
+    s = b.fsub(b.fmul(s1, c2), b.fmul(c1, s2))
+    ax = b.fmul(va, x)
+    inv = b.fdiv(t.const(1.0), b.fsub(vb, b.fmul(ax, ax)))
+    u = b.fmul(b.fsub(p1, b.fmul(ax, p2)), inv)
+    v = b.fmul(b.fsub(b.fmul(vb, p2), b.fmul(ax, p1)), inv)
+    k = b.fmul(b.fmul(b.fmul(va, s), u), v)
+    return x, s, ax, inv, u, v, k, b.fsub(b.fneg(k), b.fmul(vba, s1)), b.fsub(k, s2)
+
+
 def _ir_nodes(order):
     """:func:`_ideal_nodes`' arithmetic written in LLVM IR on vectors of 4 doubles (4 nodes at a time,
     one ``<4 x double>`` per variable: what numba's loop vectoriser was meant to make of
@@ -1285,15 +1299,7 @@ def _ir_nodes(order):
         for o in range(order - 1, -1, -1):
             st = [b.call(t.fma, [st[v], d, coefficient(v, o)]) for v in range(6)]
         c1, s1, c2, s2, p1, p2 = st
-        x = b.fadd(b.fmul(c1, c2), b.fmul(s1, s2))  # fast._parts and fast._field, operation by operation
-        sd = b.fsub(b.fmul(s1, c2), b.fmul(c1, s2))
-        ax = b.fmul(va, x)
-        inv = b.fdiv(t.const(1.0), b.fsub(vb, b.fmul(ax, ax)))
-        u = b.fmul(b.fsub(p1, b.fmul(ax, p2)), inv)
-        w = b.fmul(b.fsub(b.fmul(vb, p2), b.fmul(ax, p1)), inv)
-        k = b.fmul(b.fmul(b.fmul(va, sd), u), w)
-        q1 = b.fsub(b.fneg(k), b.fmul(vba, s1))
-        q2 = b.fsub(k, s2)
+        *_, u, w, _, q1, q2 = _ir_field(b, t, va, vb, vba, c1, s1, c2, s2, p1, p2)
         roots = [b.call(t.sqrt, [b.call(t.fabs, [f])]) for f in (u, w, q1, q2)]
         b.store(b.fadd(b.fadd(b.fadd(roots[0], roots[1]), roots[2]), roots[3]), t.vec(out, g), align=8)
 
@@ -1401,15 +1407,7 @@ def _ir_lanes(wn, hx, hw):
         dfv = [[None] * n_nodes for _ in range(4)]
         for m in range(n_nodes):
             c1, s1, c2, s2, p1, p2 = (b.load(t.vec(st, b.add(base, t.i64(24 * m + 4 * v))), align=8) for v in range(6))
-            x = b.fadd(b.fmul(c1, c2), b.fmul(s1, s2))  # fast._parts
-            s = b.fsub(b.fmul(s1, c2), b.fmul(c1, s2))
-            ax = b.fmul(va, x)
-            inv = b.fdiv(c(1.0), b.fsub(vb, b.fmul(ax, ax)))
-            u = b.fmul(b.fsub(p1, b.fmul(ax, p2)), inv)
-            v = b.fmul(b.fsub(b.fmul(vb, p2), b.fmul(ax, p1)), inv)
-            k = b.fmul(b.fmul(b.fmul(va, s), u), v)
-            q1 = b.fsub(b.fneg(k), b.fmul(vba, s1))
-            q2 = b.fsub(k, s2)
+            x, s, ax, inv, u, v, k, q1, q2 = _ir_field(b, t, va, vb, vba, c1, s1, c2, s2, p1, p2)
             w = b.fsub(u, v)  # fast._node_fields' derivatives
             xd = b.fmul(b.fneg(s), w)
             sd = b.fmul(x, w)
