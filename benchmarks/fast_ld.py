@@ -32,7 +32,8 @@ cost
     fast mode without its momentum scaling (before session 13), timed beside it; ``fast_kappa0.5``:
     the fast mode with the plain/careful switch of before session 14 (``fast.KAPPA = 0.5``), likewise;
     ``fast_careful``: without session 16's Hermite rule (``fast.KAPPA_HERMITE = fast.KAPPA``), likewise,
-    and how far it moves the LDs.
+    and how far it moves the LDs; ``fast_numba``: without session 18's SIMD panel rules
+    (``fast.simd(False)``), likewise, its LDs asserted equal to the fast mode's bit for bit.
     The fast mode is also timed at tol 5e-8 (``TOL11``: Taylor order 11, its default until
     session 11, when the tolerance 1e-8 moved to order 12; beside heyoka's floor at that
     tolerance) and 1e-10, and at 1e-8 with the kernel for any resolution (``fast_generic``:
@@ -50,8 +51,9 @@ budget
     (one node, one component at a time) spends beside the bare flow; the same vectorised by numba
     (``_ideal_nodes_simd``, ``_ideal_signs_simd``) and written by hand in LLVM IR for 4 nodes or
     components at a time (``_ir_nodes``, ``_ir_signs``); and the fields, the choice of rule and the
-    plain and Hermite rules of a panel's four lanes at once in LLVM IR (``_ir_lanes``) against the
-    kernel's own functions (``_lane_values``), on batches of four of each point's trajectories.
+    plain and Hermite rules of a panel's four lanes at once by the kernel's SIMD panel rules
+    (``ldpend._simd``, in LLVM IR; ``_simd_lane_values``) against the kernel's numba functions
+    (``_lane_values``, what it ran before session 18), on batches of four of each point's trajectories.
 rules
     The quadrature's rules on exact trajectories: POINTS' centres and HOLDOUT's integrated by heyoka
     at tolerance 1e-16 at the nodes of the fast mode's sub-panels (rtol 1e-8) and at the points of
@@ -104,7 +106,8 @@ import numpy as np
 import pandas as pd
 
 import ldpend as L
-from ldpend import fast
+from ldpend import _heyoka_step as _hs
+from ldpend import _simd, fast
 from ldpend.descriptors import integrate_ld
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -472,9 +475,9 @@ def part_cost():
     warm_up(("fast", "paper"))
     for (alpha, sigma, energy), pend, g, parts, states, pilot_of in cost_groups():
         npts = len(g)
-        def fast_variant(rtol_, dense_only=False, generic=False, scaling=True, kappa_=None, hermite=True):
+        def fast_variant(rtol_, dense_only=False, generic=False, scaling=True, kappa_=None, hermite=True, simd=True):
             def run():
-                with without_quadrature() if dense_only else contextlib.nullcontext(), \
+                with without_quadrature() if dense_only else contextlib.nullcontext(), fast.simd(simd), \
                         generic_kernel() if generic else contextlib.nullcontext(), fast.momentum_scaling(scaling), \
                         kappa(kappa_) if kappa_ is not None else contextlib.nullcontext(), \
                         contextlib.nullcontext() if hermite else careful_only():
@@ -487,9 +490,11 @@ def part_cost():
                 lambda: heyoka_floor(pend, states, rtol), fast_variant(rtol, scaling=False),
                 fast_variant(rtol, kappa_=0.5), fast_variant(rtol, hermite=False)])
         hermite_moved = max(hermite_moved, float(np.max(np.abs(ld_fast / ld_careful - 1))))
-        (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop), (t_generic, *_) = interleaved_best([
-            fast_variant(1e-10), fast_variant(rtol, dense_only=True), lambda: dop853_floor(pend, states, rtol),
-            fast_variant(rtol, generic=True)])
+        (t_fast10, *_), (t_dense, *_), (t_dop, nfev_dop), (t_generic, *_), (t_numba, ld_numba, *_) = \
+            interleaved_best([fast_variant(1e-10), fast_variant(rtol, dense_only=True),
+                              lambda: dop853_floor(pend, states, rtol), fast_variant(rtol, generic=True),
+                              fast_variant(rtol, simd=False)])
+        assert np.array_equal(ld_numba, ld_fast)  # the SIMD panel rules change no bit of the LDs
         # Taylor order 11 (the default until session 11), its own floor beside it
         (t_fast11, *_), (t_hy11, _) = interleaved_best([fast_variant(TOL11), lambda: heyoka_floor(pend, states, TOL11)])
         t_sp, nfev_sp = scipy_trajectory(pend, states[0], rtol)
@@ -503,6 +508,7 @@ def part_cost():
             "fast_1e-10_ms": 1e3 * t_fast10 / npts, "dense_only_ms": 1e3 * t_dense / npts,
             "fast_generic_ms": 1e3 * t_generic / npts, "fast_unscaled_ms": 1e3 * t_unscaled / npts,
             "fast_kappa0.5_ms": 1e3 * t_kappa05 / npts, "fast_careful_ms": 1e3 * t_careful / npts,
+            "fast_numba_ms": 1e3 * t_numba / npts,
             "floor_heyoka_ms": 1e3 * t_hy / npts, "floor_dop853_ms": 1e3 * t_dop / npts,
             "scipy/fast": t_sp * per / (t_fast / npts), "paper/fast": t_paper / t_fast, "fast/floor": t_fast / t_hy,
             "nfev_scipy": nfev_sp, "nfev_paper": st_paper[:, 1].mean(), "steps_fast": st_fast[:, 1].mean(),
@@ -516,7 +522,7 @@ def part_cost():
     lines.append(t.to_string(index=False, float_format=lambda x: f"{x:.3g}") + "\n")
     tot = t[["scipy_ms", "paper_ms", "fast_ms", "floor_heyoka_ms", "floor_dop853_ms", "dense_only_ms", "fast_5e-8_ms",
              "floor_heyoka_5e-8_ms", "fast_1e-10_ms", "fast_generic_ms", "fast_unscaled_ms",
-             "fast_kappa0.5_ms", "fast_careful_ms"]].mul(t.points, axis=0).sum()
+             "fast_kappa0.5_ms", "fast_careful_ms", "fast_numba_ms"]].mul(t.points, axis=0).sum()
     n = t.points.sum()
     lines.append(f"\nwhere the fast mode's time goes (all points): heyoka's bare flow {tot.floor_heyoka_ms / n:.3g} ms "
                  f"per point, the panels and the states at the quadrature nodes (on the steps' Taylor polynomials) "
@@ -557,6 +563,12 @@ def part_cost():
                  f"in its place, as before session 16): fast/fast_careful {tot.fast_ms / tot.fast_careful_ms:.3f}x; "
                  f"paper/fast_careful {tot.paper_ms / tot.fast_careful_ms:.2f}x; the {len(digits['fast'])} LDs move by "
                  f"at most {hermite_moved:.2g} (relative)\n")
+    lines.append(f"the SIMD panel rules (ldpend._simd: the fields at the nodes, the choice of rule and the plain and "
+                 f"Hermite rules of four lanes at a time in LLVM IR; fast_numba: numba's code instead, "
+                 f"fast.simd(False), as before session 18): fast/fast_numba {tot.fast_ms / tot.fast_numba_ms:.3f}x, "
+                 f"the same {len(digits['fast'])} LDs bit for bit (asserted); paper/fast_numba "
+                 f"{tot.paper_ms / tot.fast_numba_ms:.2f}x, fast_numba/floor "
+                 f"{tot.fast_numba_ms / tot.floor_heyoka_ms:.2f}x\n")
     write("cost", lines)
 
 
@@ -1198,90 +1210,22 @@ def _ideal_signs_simd(minv_t, datas, xn, tx, tw, out, block):
 
 
 def _ir_kernel(name, n_pointers, n_doubles, body):
-    """A function ``f(p_1 .. p_n_pointers, n, x_1 .. x_n_doubles)`` (pointers to doubles, an int64
-    count ``n``, a multiple of 4, doubles) compiled by llvmlite for this CPU, whose loop over
-    ``g = 0, 4, ..., n - 4`` runs ``body(b, g, pointers, doubles, t)``, ``b`` an IR builder, ``t`` a
-    namespace of helpers (``v4``, the ``<4 x double>`` type; ``fma``, ``sqrt``, ``fabs`` intrinsics
-    on it; ``vec(pointer, index)``, a ``<4 x double>*`` at ``pointer + index``; ``splat(x)``;
-    ``const(x)``, a constant vector; ``i64``).  Returns ``(f, engine)``: the engine must outlive the
-    calls.  (For :func:`_ir_nodes` and :func:`_ir_signs`: the arithmetic written for SIMD by hand.)"""
-    import ctypes
-    import types as pytypes
-
-    import llvmlite.binding as llvm
-    from llvmlite import ir
-
-    try:
-        llvm.initialize_native_target()
-        llvm.initialize_native_asmprinter()
-    except RuntimeError:  # newer llvmlite initialises itself
-        pass
-    dbl, i64 = ir.DoubleType(), ir.IntType(64)
-    v4 = ir.VectorType(dbl, 4)
-    mod = ir.Module(name=name)
-    mod.triple = llvm.get_process_triple()
-    fn = ir.Function(mod, ir.FunctionType(ir.VoidType(), [dbl.as_pointer()] * n_pointers + [i64] + [dbl] * n_doubles),
-                     name=name)
-    pointers, n, doubles = fn.args[:n_pointers], fn.args[n_pointers], fn.args[n_pointers + 1:]
-    entry, loop, block, done = (fn.append_basic_block(label) for label in ("entry", "loop", "block", "done"))
-    b = ir.IRBuilder(entry)
-
-    def splat(x):
-        v = ir.Constant(v4, ir.Undefined)
-        for lane in range(4):
-            v = b.insert_element(v, x, ir.Constant(ir.IntType(32), lane))
-        return v
-
-    t = pytypes.SimpleNamespace(
-        v4=v4, i64=i64, splat=splat, const=lambda x: ir.Constant(v4, [float(x)] * 4),
-        fma=ir.Function(mod, ir.FunctionType(v4, [v4, v4, v4]), name="llvm.fma.v4f64"),
-        sqrt=ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.sqrt.v4f64"),
-        fabs=ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.fabs.v4f64"),
-        vec=lambda pointer, index: b.bitcast(b.gep(pointer, [index]), v4.as_pointer()), n=n)
-    t.setup = {}  # what body computes once, in the entry block, on its first call
-    body(b, None, pointers, doubles, t)
-    b.branch(loop)
-    b.position_at_end(loop)
-    g = b.phi(i64)
-    g.add_incoming(ir.Constant(i64, 0), entry)
-    b.cbranch(b.icmp_signed("<", g, n), block, done)
-    b.position_at_end(block)
-    body(b, g, pointers, doubles, t)
-    g.add_incoming(b.add(g, ir.Constant(i64, 4)), block)
-    b.branch(loop)
-    b.position_at_end(done)
-    b.ret_void()
-    machine = llvm.Target.from_default_triple().create_target_machine(
-        cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(), opt=3)
-    compiled = llvm.parse_assembly(str(mod))
-    compiled.verify()
-    engine = llvm.create_mcjit_compiler(compiled, machine)
-    engine.finalize_object()
-    f = ctypes.CFUNCTYPE(None, *([ctypes.c_void_p] * n_pointers + [ctypes.c_int64] + [ctypes.c_double] * n_doubles))(
-        engine.get_function_address(name))
-    return f, engine
-
-
-def _ir_field(b, t, va, vb, vba, c1, s1, c2, s2, p1, p2):
-    """The vector field in IR (builder ``b``, helpers ``t`` of :func:`_ir_kernel`; ``va``, ``vb``,
-    ``vba``: alpha, beta and beta / alpha splatted) with ``fast._parts``' and ``fast._field``'s
-    operations in their order: ``(x, s, alpha x, 1/D, u, v, k, p1', p2')``."""
-    x = b.fadd(b.fmul(c1, c2), b.fmul(s1, s2))
-    s = b.fsub(b.fmul(s1, c2), b.fmul(c1, s2))
-    ax = b.fmul(va, x)
-    inv = b.fdiv(t.const(1.0), b.fsub(vb, b.fmul(ax, ax)))
-    u = b.fmul(b.fsub(p1, b.fmul(ax, p2)), inv)
-    v = b.fmul(b.fsub(b.fmul(vb, p2), b.fmul(ax, p1)), inv)
-    k = b.fmul(b.fmul(b.fmul(va, s), u), v)
-    return x, s, ax, inv, u, v, k, b.fsub(b.fneg(k), b.fmul(vba, s1)), b.fsub(k, s2)
+    """``ldpend._simd.compile_loop(name, n_pointers, n_doubles, body)`` (see there: a loop over 4 nodes
+    or components at a time, the body emitting IR on ``<4 x double>``): ``(call, engine)``,
+    ``call(*addresses, params)`` with ``params`` the address of ``[count, *doubles]``; the engine must
+    outlive the calls.  (For :func:`_ir_nodes` and :func:`_ir_signs`: the arithmetic written for SIMD
+    by hand.)"""
+    _, engine, call = _simd.compile_loop(name, n_pointers, n_doubles, body)
+    return call, engine
 
 
 def _ir_nodes(order):
     """:func:`_ideal_nodes`' arithmetic written in LLVM IR on vectors of 4 doubles (4 nodes at a time,
     one ``<4 x double>`` per variable: what numba's loop vectoriser was meant to make of
-    :func:`_ideal_nodes_simd`; :func:`_ir_kernel`): ``f(tct, d, out, n, alpha, beta)`` writes
-    ``sum_i |f_i|^(1/2)`` of node ``g`` to ``out[g]`` (``tct``: ``[variable, order, node]``), the same
-    operations in the same order as :func:`_ideal_nodes` (so the same values)."""
+    :func:`_ideal_nodes_simd`; :func:`_ir_kernel`): ``f(tct, d, out, params)`` (``params``:
+    ``[n, alpha, beta]``) writes ``sum_i |f_i|^(1/2)`` of node ``g`` to ``out[g]`` (``tct``:
+    ``[variable, order, node]``), the same operations in the same order as :func:`_ideal_nodes` (so
+    the same values)."""
 
     def body(b, g, pointers, doubles, t):
         tct, dptr, out = pointers
@@ -1299,7 +1243,7 @@ def _ir_nodes(order):
         for o in range(order - 1, -1, -1):
             st = [b.call(t.fma, [st[v], d, coefficient(v, o)]) for v in range(6)]
         c1, s1, c2, s2, p1, p2 = st
-        *_, u, w, _, q1, q2 = _ir_field(b, t, va, vb, vba, c1, s1, c2, s2, p1, p2)
+        *_, u, w, _, q1, q2 = _simd.field(b, t, va, vb, vba, c1, s1, c2, s2, p1, p2)
         roots = [b.call(t.sqrt, [b.call(t.fabs, [f])]) for f in (u, w, q1, q2)]
         b.store(b.fadd(b.fadd(b.fadd(roots[0], roots[1]), roots[2]), roots[3]), t.vec(out, g), align=8)
 
@@ -1309,8 +1253,8 @@ def _ir_nodes(order):
 def _ir_signs(minv_t, xn, tx, tw):
     """:func:`_ideal_signs`' arithmetic written in LLVM IR on vectors of 4 doubles (4 components at a
     time; :func:`_ir_kernel`), the rules and the interpolation matrix as constants:
-    ``f(dt, out, n)``, ``dt`` the node data as ``[datum, component]``; the same operations in the same
-    order as :func:`_ideal_signs` (so the same results, bit for bit)."""
+    ``f(dt, out, params)`` (``params``: ``[n]``), ``dt`` the node data as ``[datum, component]``; the
+    same operations in the same order as :func:`_ideal_signs` (so the same results, bit for bit)."""
     nd, nq, n_nodes = minv_t.shape[0], tx.shape[1], xn.size
 
     def body(b, g, pointers, doubles, t):
@@ -1358,7 +1302,7 @@ def _lane_values(st, n_panels, half, n_nodes, alpha, beta, kappa, lam, wn, hx, h
     the components that do not take the careful quadrature of half the panel width times their
     integral, as the kernel ``fast._panels_sized`` computes them (``fast._node_fields``, its routing
     test as :func:`_rule_of` writes it again, the plain rule, ``fast._hermite_rule``; a careful
-    component adds ``half * 0``), to ``out[k, j]``: the reference of :func:`_ir_lanes`."""
+    component adds ``half * 0``), to ``out[k, j]``: the reference of :func:`_simd_lane_values`."""
     lanes = st.shape[2]
     fv = np.empty((4, n_nodes, lanes))
     dfv = np.empty((4, n_nodes, lanes))
@@ -1382,71 +1326,20 @@ def _lane_values(st, n_panels, half, n_nodes, alpha, beta, kappa, lam, wn, hx, h
             out[k, j] = a_j
 
 
-def _ir_lanes(wn, hx, hw):
-    """:func:`_lane_values` for 4 lanes written in LLVM IR (:func:`_ir_kernel`), one ``<4 x double>``
-    per quantity, the four lanes side by side: ``f(st, halves, out, 4 * n_panels, alpha, beta, kappa,
-    lam)`` (``st`` as :func:`_lane_values` takes it, lanes = 4; ``halves``, ``out``: (n_panels, 4)) the
-    fields and their derivatives at the nodes (``fast._node_fields``' operations), the routing test,
-    both the plain and the Hermite rule of every component, and the one the test picks kept (a
-    select, no branch); the same operations in the same order as the kernel's, so the same values."""
-    n_nodes = wn.size
-    nh = 2 * n_nodes
-
-    def body(b, g, pointers, doubles, t):
-        st, halves, out = pointers
-        alpha, beta, kappa, lam = doubles
-        c = t.const
-        if g is None:
-            t.setup.update(va=t.splat(alpha), vb=t.splat(beta), vba=t.splat(b.fdiv(beta, alpha)), vk=t.splat(kappa),
-                           vl=t.splat(lam))
-            return
-        va, vb, vba, vk, vl = (t.setup[key] for key in ("va", "vb", "vba", "vk", "vl"))
-        base = b.mul(g, t.i64(6 * n_nodes))  # g = 4 k: panel k's rows start at element 24 n_nodes k
-        half = b.load(t.vec(halves, g), align=8)
-        fv = [[None] * n_nodes for _ in range(4)]
-        dfv = [[None] * n_nodes for _ in range(4)]
-        for m in range(n_nodes):
-            c1, s1, c2, s2, p1, p2 = (b.load(t.vec(st, b.add(base, t.i64(24 * m + 4 * v))), align=8) for v in range(6))
-            x, s, ax, inv, u, v, k, q1, q2 = _ir_field(b, t, va, vb, vba, c1, s1, c2, s2, p1, p2)
-            w = b.fsub(u, v)  # fast._node_fields' derivatives
-            xd = b.fmul(b.fneg(s), w)
-            sd = b.fmul(x, w)
-            dd = b.fmul(b.fmul(b.fmul(c(-2.0), va), ax), xd)
-            ud = b.fmul(b.fsub(b.fsub(q1, b.fmul(va, b.fadd(b.fmul(xd, p2), b.fmul(x, q2)))), b.fmul(u, dd)), inv)
-            vd = b.fmul(b.fsub(b.fsub(b.fmul(vb, q2), b.fmul(va, b.fadd(b.fmul(xd, p1), b.fmul(x, q1)))),
-                               b.fmul(v, dd)), inv)
-            kd = b.fmul(va, b.fadd(b.fadd(b.fmul(b.fmul(sd, u), v), b.fmul(b.fmul(s, ud), v)), b.fmul(b.fmul(s, u), vd)))
-            fv[0][m], fv[1][m], fv[2][m], fv[3][m] = u, v, q1, q2
-            dfv[0][m], dfv[1][m] = b.fmul(ud, half), b.fmul(vd, half)
-            dfv[2][m] = b.fmul(b.fsub(b.fneg(kd), b.fmul(b.fmul(vba, c1), u)), half)
-            dfv[3][m] = b.fmul(b.fsub(kd, b.fmul(c2, v)), half)
-        acc = c(0.0)
-        for i in range(4):
-            f, df = fv[i], dfv[i]
-            ab = [b.call(t.fabs, [f[m]]) for m in range(n_nodes)]
-            lo, hi = ab[0], ab[0]
-            pos, neg = b.fcmp_ordered(">", f[0], c(0.0)), b.fcmp_ordered("<", f[0], c(0.0))
-            for m in range(1, n_nodes):
-                lo = b.select(b.fcmp_ordered("<", ab[m], lo), ab[m], lo)
-                hi = b.select(b.fcmp_ordered(">", ab[m], hi), ab[m], hi)
-                pos = b.or_(pos, b.fcmp_ordered(">", f[m], c(0.0)))
-                neg = b.or_(neg, b.fcmp_ordered("<", f[m], c(0.0)))
-            plain = c(0.0)
-            for m in range(n_nodes):
-                plain = b.fadd(plain, b.fmul(c(wn[m]), b.call(t.sqrt, [ab[m]])))
-            hv = [c(0.0)] * nh
-            for q in range(n_nodes):
-                hv = [b.call(t.fma, [c(hx[q, mm]), f[q], hv[mm]]) for mm in range(nh)]
-                hv = [b.call(t.fma, [c(hx[n_nodes + q, mm]), df[q], hv[mm]]) for mm in range(nh)]
-            herm = c(0.0)
-            for mm in range(nh):
-                herm = b.call(t.fma, [c(hw[mm]), b.call(t.sqrt, [b.call(t.fabs, [hv[mm]])]), herm])
-            careful = b.or_(b.and_(pos, neg), b.fcmp_ordered("<", lo, b.fmul(vl, hi)))
-            value = b.select(careful, c(0.0), b.select(b.fcmp_ordered("<", lo, b.fmul(vk, hi)), herm, plain))
-            acc = b.fadd(acc, b.fmul(half, value))
-        b.store(acc, t.vec(out, g), align=8)
-
-    return _ir_kernel("lanes", 3, 4, body)
+@numba.njit(error_model="numpy")
+def _simd_lane_values(address, st, halves, n_nodes, params, out, values, kinds, fv, dfv):
+    """:func:`_lane_values` by the kernel's SIMD panel rules (``ldpend._simd.panel_rules``' function at
+    ``address``; ``params``: its parameter block, 4 lanes), called per panel as the kernel calls it,
+    then the same sum per lane (``halves``: (n_panels, lanes); a careful component's value is 0)."""
+    lanes = st.shape[2]
+    for k in range(out.shape[0]):
+        _hs._call7(address, st.ctypes.data + 8 * 6 * lanes * n_nodes * k, halves.ctypes.data + 8 * lanes * k,
+                   values.ctypes.data, kinds.ctypes.data, fv.ctypes.data, dfv.ctypes.data, params.ctypes.data)
+        for j in range(lanes):
+            a_j = 0.0
+            for i in range(4):
+                a_j += halves[k, j] * values[i, j]
+            out[k, j] = a_j
 
 
 def _best_seconds(fn, repeat=5):
@@ -1588,9 +1481,10 @@ def part_budget():
         tct = np.ascontiguousarray(tc[:n4, :, :6].transpose(2, 1, 0))
         dd = np.ascontiguousarray(d[:n4])
         roots = np.empty(n4)
+        params = np.array([n4, pend.alpha, pend.beta], dtype=np.float64)
 
         def ir_call():
-            ir_f(tct.ctypes.data, dd.ctypes.data, roots.ctypes.data, n4, pend.alpha, pend.beta)
+            ir_f(tct.ctypes.data, dd.ctypes.data, roots.ctypes.data, params.ctypes.data)
 
         ir_s += _best_seconds(ir_call)
         ir_count += n4
@@ -1601,22 +1495,26 @@ def part_budget():
     n4 = len(ds) // 4 * 4
     dst = np.ascontiguousarray(ds[:n4].T)  # [datum, component]: the layout a generated kernel would write
     ideal_ir = np.empty(n4)
-    sign_ir_ns = 1e9 * _best_seconds(lambda: ir_g(dst.ctypes.data, ideal_ir.ctypes.data, n4), 3) / max(1, n4)
+    count = np.array([n4], dtype=np.float64)
+    sign_ir_ns = 1e9 * _best_seconds(lambda: ir_g(dst.ctypes.data, ideal_ir.ctypes.data, count.ctypes.data),
+                                     3) / max(1, n4)
     assert np.array_equal(ideal_ir, ideal[:n4])
     ir_ms = 1e-6 * (nodes_pt * node_ir_ns + signs.sum() / n_points * sign_ir_ns)
-    # the fields, routing, plain and Hermite rules of a panel's four lanes at once, in LLVM IR, against
-    # the kernel's own functions on the same batches
-    ir_l, _engine3 = _ir_lanes(wn, hx, hw)
+    # the fields, routing, plain and Hermite rules of a panel's four lanes at once, by the kernel's SIMD
+    # panel rules (ldpend._simd), against the kernel's numba functions on the same batches
+    rules_address = _simd.panel_rules(wn, hx, hw, 0.5)
+    assert rules_address != 0
+    lane_work = (np.empty((4, 4)), np.empty((4, 4)), np.empty((4, n_nodes, 4)), np.empty((4, n_nodes, 4)))
     lane_s = lane_ref_s = 0.0
     lane_panels = 0
     for pend, st4, n_pan, half in lane_batches:
         halves = np.full((n_pan, 4), half)
         got = np.empty((n_pan, 4))
         want = np.empty((n_pan, 4))
+        params = np.array([4, pend.alpha, pend.beta, fast.KAPPA, fast.KAPPA_HERMITE], dtype=np.float64)
 
         def lanes_ir():
-            ir_l(st4.ctypes.data, halves.ctypes.data, got.ctypes.data, 4 * n_pan, pend.alpha, pend.beta, fast.KAPPA,
-                 fast.KAPPA_HERMITE)
+            _simd_lane_values(rules_address, st4, halves, n_nodes, params, got, *lane_work)
 
         lane_s += _best_seconds(lanes_ir, 3)
         lane_ref_s += _best_seconds(lambda: _lane_values(st4, n_pan, half, n_nodes, pend.alpha, pend.beta, fast.KAPPA,
@@ -1646,10 +1544,12 @@ def part_budget():
                  f"{sign_ir_ns:.0f} ns, {ir_ms:.2f} ms per point, {ir_ms / (0.5 * floor_ms):.2f} of it\n")
     lines.append(f"the fields and their derivatives at the nodes, the choice of rule and the plain and Hermite rules "
                  f"(the careful components left out), per panel and lane of {len(lane_batches)} batches of 4 "
-                 f"trajectories on their centre's panels: with the kernel's functions (_lane_values: fast._node_fields, "
-                 f"the routing test, fast._hermite_rule) {lane_ref_ns:.0f} ns, {1e-6 * lanes_pt * lane_ref_ns:.2f} ms per "
-                 f"point; written in LLVM IR with the four lanes in one AVX2 register (_ir_lanes: both rules computed, "
-                 f"the chosen one kept; the same values bit for bit on every panel) {lane_ns:.0f} ns, "
+                 f"trajectories on their centre's panels: with the numba functions the kernel ran until session 18 "
+                 f"(_lane_values: fast._node_fields, the routing test, fast._hermite_rule; fast.simd(False)) "
+                 f"{lane_ref_ns:.0f} ns, {1e-6 * lanes_pt * lane_ref_ns:.2f} ms per point; by the kernel's SIMD "
+                 f"panel rules, written in LLVM IR with the four lanes in one AVX2 register (ldpend._simd.panel_rules, "
+                 f"called per panel as the kernel calls it, _simd_lane_values: both rules computed, the chosen one "
+                 f"kept; the same values bit for bit on every panel) {lane_ns:.0f} ns, "
                  f"{1e-6 * lanes_pt * lane_ns:.2f} ms per point ({lanes_pt:.0f} panels per point and lane, base "
                  f"panels)\n")
     lines.append(f"careful quadrature in all: {careful_ms:.2f} ms per point; heyoka's bare flow (the floor) "

@@ -76,6 +76,16 @@ def _call5(typingctx, address, a, b, c, d, e):
 
 
 @intrinsic
+def _call7(typingctx, address, a, b, c, d, e, f, g):
+    return _pointer_call(7)(typingctx, address, a, b, c, d, e, f, g)
+
+
+@intrinsic
+def _call4(typingctx, address, a, b, c, d):
+    return _pointer_call(4)(typingctx, address, a, b, c, d)
+
+
+@intrinsic
 def _call3(typingctx, address, a, b, c):
     return _pointer_call(3)(typingctx, address, a, b, c)
 

@@ -516,6 +516,21 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
+    """:func:`_careful_sized` (see there), all of it."""
+    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, False)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def careful_given(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
+    """:func:`_careful_sized` with its first two stages already done: ``ws``' ``coefs[:nc]`` and the
+    margins' rows of ``work`` (``work[1 + 2c]``, ``work[2 + 2c]``: P and P' at the scan points of
+    the margins) hold what it would compute (:func:`ldpend._simd.careful_start`, the same values
+    bit for bit, four components at a time in SIMD registers)."""
+    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, True)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given):
     """Integrals over [-1, 1] of |P_c|^p for ``c < nc``, P_c the interpolant with monomial
     coefficients ``datas[c] @ minv_t``; the results go to ``ws[-1][:nc]`` (``ws``: :func:`workspace`).
 
@@ -546,7 +561,7 @@ def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
     sf = scan[1]
     sd = scan[2]
     hermite = nd == 2 * n
-    for c in range(nc):
+    for c in range(0 if given else nc):
         for k in range(nd):
             coefs[c, k] = 0.0
         for m in range(nd):
@@ -561,7 +576,7 @@ def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
     for q in range(nm):
         work[0, q] = _scan_point(xn, q)
         work[0, nm + q] = _scan_point(xn, N_MARGIN + n + 1 + q)
-    for c in range(nc):
+    for c in range(0 if given else nc):
         rp = 1 + 2 * c
         rd = 2 + 2 * c
         for q in range(2 * nm):

@@ -64,11 +64,13 @@ import numpy as np
 
 from . import _heyoka_step as _hs
 from . import _quadrature as _q
+from . import _simd
 from .integrate import MAX_STEPS, NOT_FINITE, SUCCESS
 from .model import _energy_batch
 
-__all__ = ["integrate_ld_fast", "quadrature", "momentum_scaling", "resolution", "taylor_order", "heyoka_tolerance",
-           "reference_ld", "convergence_table", "BATCH", "N_NODES", "N_JACOBI", "PANEL_STEPS", "RESOLUTION"]
+__all__ = ["integrate_ld_fast", "quadrature", "momentum_scaling", "simd", "resolution", "taylor_order",
+           "heyoka_tolerance", "reference_ld", "convergence_table", "BATCH", "N_NODES", "N_JACOBI", "PANEL_STEPS",
+           "RESOLUTION"]
 
 #: Trajectories per heyoka batch integrator (SIMD lanes; 4 doubles fill an AVX2 register).
 BATCH = 4
@@ -97,6 +99,7 @@ PANEL_STEPS = 4.0
 RESOLUTION = ((11, 5.0, 6, 8), (12, PANEL_STEPS, N_NODES, N_JACOBI), (13, 3.5, 6, 8), (10**9, 2.0, 8, 8))
 _override = {}  # set by quadrature()
 _scaling = {"enabled": True}  # set by momentum_scaling()
+_simd_switch = {"enabled": True}  # set by simd()
 #: Panel counts are rounded up to a multiple of this (see :func:`_batch`).
 PANEL_QUANTUM = 64
 #: Time span of the pilot integration that sets the panel width.
@@ -151,6 +154,26 @@ def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
     finally:
         _override.clear()
         _override.update(old)
+
+
+@contextlib.contextmanager
+def simd(enabled):
+    """Temporarily turn the quadrature's SIMD functions (:mod:`ldpend._simd`) on or off (on by
+    default, where they exist: the panel rules for 6 nodes and ``p = 1/2``, the careful quadrature's
+    first stages for 6 nodes).  Off, the kernel computes the fields at the nodes, the plain and
+    Hermite rules and the careful quadrature's coefficients one lane and one component at a time in
+    numba, as it did until issue 3's session 18; the LDs are the same bit for bit either way
+    (``tests/test_simd.py``), only the time differs (for the benchmark's comparison).
+
+    >>> with simd(False):
+    ...     ld = lagrangian_descriptor(pend, states, mode="fast")
+    """
+    old = _simd_switch["enabled"]
+    _simd_switch["enabled"] = bool(enabled)
+    try:
+        yield
+    finally:
+        _simd_switch["enabled"] = old
 
 
 @contextlib.contextmanager
@@ -347,15 +370,15 @@ _QROWS = 64
 
 @nb.njit(cache=True, error_model="numpy")
 def _panels(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam,
-            ld, work):
+            ld, work, simd_f):
     """:func:`_panels_sized` for any resolution (``n_nodes = xn.size``, ``n_jacobi = tx.shape[1]``)."""
     _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa,
-                  lam, ld, work)
+                  lam, ld, work, simd_f)
 
 
 @nb.njit(cache=True, error_model="numpy")
 def _panels_6_8(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa,
-                lam, ld, work):
+                lam, ld, work, simd_f):
     """:func:`_panels_sized` for 6 nodes and 8-node Jacobi rules (the default resolution up to Taylor
     order 13), compiled with the sizes as constants: the quadrature takes 13 % less time than in
     :func:`_panels` on the benchmark's points on session 11's machine, 9 % on session 12's
@@ -364,12 +387,12 @@ def _panels_6_8(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, t
     ``tests/test_heyoka_step.py`` checks the equality); its compilation is dearer (a first
     fast-mode call compiles in 71 s instead of 53).  ``n_nodes`` and ``n_jacobi`` must be 6 and 8."""
     _panels_sized(st, k0, k1, n_panels, halves, 6, 8, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, ld,
-                  work)
+                  work, simd_f)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa,
-                  lam, ld, work):
+                  lam, ld, work, simd_f):
     """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of column ``j`` (``work``:
     :func:`_panel_work`; ``n_nodes``, ``n_jacobi``: the sizes of ``xn`` and of the rules ``tx``).
 
@@ -383,47 +406,83 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
     together.  Each column's panels are added to ``ld[j]`` one at a time, in order, each as the sum
     over its components, so its result depends neither on the other columns nor on how its panels
     are split between calls.
+
+    ``simd_f``: two addresses, 0 where there is none (:func:`_simd_functions`): ``simd_f[0]``,
+    :func:`ldpend._simd.panel_rules`' function for these rules (``lanes`` a multiple of 4), which
+    then computes the fields at the nodes, the routing test and the plain and Hermite rules of four
+    lanes at a time in SIMD registers; ``simd_f[1]``, :func:`ldpend._simd.careful_start`'s, which
+    computes the careful quadrature's coefficients and margin values of four components at a time
+    (:func:`ldpend._quadrature.careful_given` does the rest).  The same values bit for bit either
+    way; the data copies, the rest of the careful quadrature and the sums stay here.
     """
-    fv, dfv, datas, ws, plain, which, hv = work
+    fv, dfv, datas, ws, plain, which, hv, kinds, params, datas_t, params_c = work
     lanes = ld.size
     results = ws[-1]
+    rules_f = simd_f[0]
+    start_f = simd_f[1]
+    if rules_f != 0:
+        params[0] = lanes
+        params[1] = alpha
+        params[2] = beta
+        params[3] = kappa
+        params[4] = lam
+    params_c[1] = datas_t.shape[1]
+    row = 6 * lanes * n_nodes  # elements per panel of st
     for k in range(k0, k1):
         g0 = (k - k0) * n_nodes
-        _node_fields(st, g0, n_nodes, alpha, beta, halves[k - k0], fv, dfv)
         nc = 0
+        if rules_f != 0:
+            _hs._call7(rules_f, st.ctypes.data + 8 * row * (k - k0), halves.ctypes.data + 8 * lanes * (k - k0),
+                       plain.ctypes.data, kinds.ctypes.data, fv.ctypes.data, dfv.ctypes.data, params.ctypes.data)
+        else:
+            _node_fields(st, g0, n_nodes, alpha, beta, halves[k - k0], fv, dfv)
         for j in range(lanes):
             if k >= n_panels[j]:
                 continue
             for i in range(4):
                 lo = np.inf
                 hi = 0.0
-                pos = False
-                neg = False
-                for m in range(n_nodes):
-                    a = fv[i, m, j]
-                    if a > 0.0:
-                        pos = True
-                    elif a < 0.0:
-                        neg = True
-                    a = abs(a)
-                    lo = min(lo, a)
-                    hi = max(hi, a)
-                if (pos and neg) or lo < lam * hi:
+                if rules_f != 0:  # the rule chosen and plain[i, j] set by rules_f
+                    careful = kinds[i, j] != 0.0
+                else:
+                    pos = False
+                    neg = False
+                    for m in range(n_nodes):
+                        a = fv[i, m, j]
+                        if a > 0.0:
+                            pos = True
+                        elif a < 0.0:
+                            neg = True
+                        a = abs(a)
+                        lo = min(lo, a)
+                        hi = max(hi, a)
+                    careful = (pos and neg) or lo < lam * hi
+                if careful:
                     for m in range(n_nodes):
                         datas[nc, m] = fv[i, m, j]
                         datas[nc, n_nodes + m] = dfv[i, m, j]
+                    if start_f != 0:
+                        for m in range(n_nodes):
+                            datas_t[m, nc] = fv[i, m, j]
+                            datas_t[n_nodes + m, nc] = dfv[i, m, j]
                     which[i, j] = nc
                     nc += 1
-                elif lo < kappa * hi:
+                    continue
+                which[i, j] = -1
+                if rules_f != 0:
+                    continue
+                if lo < kappa * hi:
                     plain[i, j] = _hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, p, hv)
-                    which[i, j] = -1
                 else:
                     sacc = 0.0
                     for m in range(n_nodes):
                         sacc += wn[m] * _q.powp(fv[i, m, j], p)
                     plain[i, j] = sacc
-                    which[i, j] = -1
-        if nc > 0:
+        if nc > 0 and start_f != 0:
+            params_c[0] = nc
+            _hs._call4(start_f, datas_t.ctypes.data, ws[0].ctypes.data, ws[1].ctypes.data, params_c.ctypes.data)
+            _q.careful_given(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi)
+        elif nc > 0:
             _q.careful_sized(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi)
         for j in range(lanes):
             if k >= n_panels[j]:
@@ -441,7 +500,8 @@ def _panel_work(lanes, n_nodes, n_jacobi):
     """Work arrays of :func:`_panels` for ``lanes`` columns."""
     return (np.empty((4, n_nodes, lanes)), np.empty((4, n_nodes, lanes)), np.empty((4 * lanes, 2 * n_nodes)),
             _q.workspace(4 * lanes, 2 * n_nodes, n_nodes, n_jacobi), np.empty((4, lanes)),
-            np.empty((4, lanes), dtype=np.int64), np.empty(2 * n_nodes))
+            np.empty((4, lanes), dtype=np.int64), np.empty(2 * n_nodes), np.empty((4, lanes)), np.empty(5),
+            np.zeros((2 * n_nodes, 4 * lanes)), np.zeros(2))
 
 
 @nb.njit(cache=True)
@@ -524,21 +584,21 @@ def _pilot(step_f, y0, pars, order, t_pilot, max_steps, scale_momenta):
 @nb.njit(cache=True, nogil=True)
 def _run_batch(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
                tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature, n_active, scale_momenta, given_pilot,
-               given_scales):
+               given_scales, simd_f):
     """:func:`_run_batch_with` the quadrature of any resolution (:func:`_panels`)."""
     return _run_batch_with(_panels, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
                            max_steps, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature,
-                           n_active, scale_momenta, given_pilot, given_scales)
+                           n_active, scale_momenta, given_pilot, given_scales, simd_f)
 
 
 @nb.njit(cache=True, nogil=True)
 def _run_batch_6_8(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
                    tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature, n_active, scale_momenta, given_pilot,
-                   given_scales):
+                   given_scales, simd_f):
     """:func:`_run_batch_with` the quadrature for 6 nodes and 8-node Jacobi rules (:func:`_panels_6_8`)."""
     return _run_batch_with(_panels_6_8, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
                            max_steps, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature,
-                           n_active, scale_momenta, given_pilot, given_scales)
+                           n_active, scale_momenta, given_pilot, given_scales, simd_f)
 
 
 def _kernel_for(n_nodes, n_jacobi):
@@ -550,7 +610,7 @@ def _kernel_for(n_nodes, n_jacobi):
 @nb.njit(cache=True, inline="always", nogil=True)
 def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps,
                     xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature, n_active, scale_momenta,
-                    given_pilot, given_scales):
+                    given_pilot, given_scales, simd_f):
     """The LD, final state, status, step count and momentum scale of each lane of one batch, by
     heyoka's step at address ``step_f`` (:mod:`ldpend._heyoka_step`).
 
@@ -576,6 +636,8 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
     ``panels_f``: :func:`_panels` or :func:`_panels_6_8` (the kernels :func:`_run_batch` and
     :func:`_run_batch_6_8` pass it; a function passed to an inlined body is resolved at compile
     time, so both kernels are cached).
+    ``simd_f``: the addresses of :mod:`ldpend._simd`'s functions (:func:`_simd_functions`; passed on
+    to ``panels_f``: parts of the quadrature in SIMD registers, the same LDs bit for bit).
     ``with_quadrature=False`` skips the quadrature (for the benchmark's split of the cost).  Only
     the first ``n_active`` lanes get panels and a quadrature (the others pad the batch: their LD
     stays 0)."""
@@ -675,7 +737,7 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
                     if qn[j] == _QROWS:  # lane j's queue is full: the quadrature of every lane's queue
                         if with_quadrature:
                             panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta,
-                                     kappa, lam, ld, work)
+                                     kappa, lam, ld, work, simd_f)
                         qn[:] = 0
                     c = qn[j]
                     for g in range(nn):
@@ -721,7 +783,8 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
         elif not reached[i]:
             status[i] = _hs.STEP_LIMIT
     if with_quadrature:
-        panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, ld, work)
+        panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, ld, work,
+                 simd_f)
     return ld, final, status, steps, scales
 
 
@@ -807,14 +870,28 @@ def _rules(tol, p):
     return xn, wn, hinv, tx, tw, hx, hw, panel_steps
 
 
+def _simd_functions(rules, p, lanes):
+    """The addresses ``[panel rules, careful start]`` of :mod:`ldpend._simd`'s functions for these
+    ``rules`` (:func:`_rules`) and ``p``, as the kernel takes them (``simd_f``, :func:`_panels_sized`);
+    0 for one that does not exist for them, and both 0 under ``simd(False)`` or if ``lanes`` is not a
+    multiple of 4."""
+    xn, wn, hinv, tx, tw, hx, hw, _ = rules
+    out = np.zeros(2, dtype=np.int64)
+    if _simd_switch["enabled"] and lanes % 4 == 0:
+        out[0] = _simd.panel_rules(wn, hx, hw, p)
+        out[1] = _simd.careful_start(hinv, xn)
+    return out
+
+
 def _kernel_run(step_f, order, y0, pars, pend, tau, p, max_steps, rules, with_quadrature=True, n_active=BATCH,
                 kernel=None, given=None):
     """``(ld, final, status, steps, scales)`` of one batch by the kernel for the resolution of ``rules``
     (:func:`_rules`; the kernel :func:`_kernel_for` picks, or ``kernel``), with heyoka's compiled step
     at ``step_f`` of Taylor order ``order``; the rest of the kernel's arguments are this module's
     constants (:data:`PILOT_TIME`, :data:`PANEL_QUANTUM`, :data:`SPLIT`, :data:`KAPPA`,
-    :data:`KAPPA_HERMITE`) and the
-    momentum scaling's switch (:func:`momentum_scaling`).  The status codes are
+    :data:`KAPPA_HERMITE`), the
+    momentum scaling's switch (:func:`momentum_scaling`) and the SIMD panel rules
+    (:mod:`ldpend._simd`, where they exist for these rules; :func:`simd`).  The status codes are
     :mod:`ldpend._heyoka_step`'s; ``scales``: each lane's momentum scale.  ``given``: ``(pilot_steps,
     scales)`` per lane, as :func:`_batch` takes it (default: every lane's own pilot)."""
     xn, wn, hinv, tx, tw, hx, hw, panel_steps = rules
@@ -822,10 +899,11 @@ def _kernel_run(step_f, order, y0, pars, pend, tau, p, max_steps, rules, with_qu
     if given is None:
         given = (np.full(lanes, -1, dtype=np.int64), np.ones(lanes))
     kernel = kernel or _kernel_for(xn.size, tx.shape[1])
+    simd_f = _simd_functions(rules, p, lanes)
     return kernel(step_f, y0, pars, order, float(tau), min(tau, PILOT_TIME), panel_steps, PANEL_QUANTUM,
                   SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, hx, hw, p, pend.alpha, pend.beta, KAPPA,
                   KAPPA_HERMITE, with_quadrature, n_active, _scaling["enabled"], np.asarray(given[0], dtype=np.int64),
-                  np.asarray(given[1], dtype=np.float64))
+                  np.asarray(given[1], dtype=np.float64), simd_f)
 
 
 _STEP_T = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)

@@ -103,13 +103,16 @@ def test_the_momentum_scale_is_the_power_of_two_below_the_peak():
 def test_the_kernel_for_constant_sizes_is_the_general_one(sigma, energy, seed):
     """The kernel compiled for 6 nodes and 8-node Jacobi rules as constants (the default
     resolution) against the one for any resolution: the same LDs, final states and steps, bit for
-    bit (the quadrature's careful panels included: tau = 300 crosses thousands of zeros)."""
+    bit (the quadrature's careful panels included: tau = 300 crosses thousands of zeros).  The
+    first with the SIMD panel rules (:mod:`ldpend._simd`), the second without: numba's code
+    throughout."""
     assert fast.resolution(1e-8)[1:] == (6, 8) and fast._kernel_for(6, 8) is fast._run_batch_6_8
     assert fast._kernel_for(8, 8) is fast._run_batch
     pend = L.DoublePendulum(1.0, sigma)
     y0 = _batch_state(pend, energy, seed)
     a = _kernel(pend, y0, 300.0, kernel=fast._run_batch_6_8)
-    b = _kernel(pend, y0, 300.0, kernel=fast._run_batch)
+    with fast.simd(False):
+        b = _kernel(pend, y0, 300.0, kernel=fast._run_batch)
     assert np.all(a[0] > 0)
     for x, y in zip(a, b):
         np.testing.assert_array_equal(x, y)

@@ -1,0 +1,332 @@
+r"""The fast mode's panel rules written in LLVM IR for SIMD: four trajectories in one register.
+
+The fast mode's kernel (:func:`ldpend.fast._panels_sized`) computes, for every panel of every lane,
+the vector field and its derivative along the flow at the ``n_nodes`` nodes
+(:func:`ldpend.fast._node_fields`), decides which rule each component takes (the plain rule, the
+Hermite rule, or the careful quadrature) and applies the first two.  numba compiles that code one
+lane at a time: its loop vectoriser does not turn it into vector code, and the scalar square root
+alone costs 8.5 cycles here against 1.7 for the vector one (issue 3, session 17).
+
+:func:`panel_rules` builds the same computation by hand in LLVM IR on ``<4 x double>`` (the
+lanes of a batch side by side, one register per quantity: the layout ``[row, variable, lane]`` in
+which the kernel already queues the node states), compiled by llvmlite (numba's own LLVM binding)
+for this CPU.  Both rules are computed for every component and the one the routing test picks is
+kept by a select, without a branch.  Every operation is the kernel's, in the kernel's order,
+with fused multiply-adds exactly where it has them (``llvm.fma``; no contraction, no fast-math),
+so the values are the kernel's bit for bit: ``tests/test_simd.py`` checks it, and the fast mode's
+LDs do not change with :func:`ldpend.fast.simd` on or off.
+
+:func:`compile_loop` is the general builder (a loop over groups of four of a count, a body that
+emits IR); ``benchmarks/fast_ld.py --part budget`` builds its own measurement kernels with it.
+
+Only the default case is built: 6 nodes and ``p = 1/2`` (the square root).  For any other
+resolution or exponent, or if llvmlite cannot compile for this CPU, :func:`panel_rules` returns 0
+and the kernel keeps its numba code.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import threading
+import types as pytypes
+
+import numpy as np
+
+__all__ = ["compile_loop", "field", "panel_rules", "careful_start", "PARAMS"]
+
+#: The length of the parameter block of :func:`panel_rules`' function: lanes, alpha, beta, kappa,
+#: kappa_hermite.
+PARAMS = 5
+
+_lock = threading.Lock()
+_built: dict = {}  # key -> (address, engine) or (0, None); the engines must outlive the calls
+
+
+def _initialise():
+    import llvmlite.binding as llvm
+
+    try:
+        llvm.initialize_native_target()
+        llvm.initialize_native_asmprinter()
+    except RuntimeError:  # pragma: no cover - newer llvmlite initialises itself
+        pass
+    return llvm
+
+
+def compile_loop(name, n_pointers, n_doubles, body):
+    """A function ``void f(double *p_1, ..., double *p_n, double *params)`` compiled by llvmlite
+    for this CPU, with ``params = [count, x_1, ..., x_n_doubles]`` (``count``, a multiple of 4, as a
+    double): its loop over ``g = 0, 4, ..., count - 4`` runs ``body(b, g, pointers, doubles, t)``,
+    ``b`` an IR builder and ``t`` a namespace of helpers: ``v4``, the ``<4 x double>`` type;
+    ``fma``, ``sqrt``, ``fabs``, the LLVM intrinsics on it; ``vec(pointer, index)``, a
+    ``<4 x double>*`` at ``pointer + index``; ``splat(x)``; ``const(x)``, a constant vector;
+    ``i64(k)``, an integer constant; ``n``, the count as an ``i64``; ``setup``, a dict for what
+    ``body`` computes once.  ``body`` is first called once with ``g = None`` in the entry block
+    (for ``setup``), then once to emit the loop's block.
+
+    Returns ``(address, engine, call)``: the function's address, the MCJIT engine that holds it
+    (it must outlive every call) and a ctypes wrapper ``call(*pointers, params)`` taking
+    addresses.  Raises whatever llvmlite raises if the IR does not verify or compile."""
+    llvm = _initialise()
+    from llvmlite import ir
+
+    dbl, i64 = ir.DoubleType(), ir.IntType(64)
+    v4 = ir.VectorType(dbl, 4)
+    mod = ir.Module(name=name)
+    mod.triple = llvm.get_process_triple()
+    fn = ir.Function(mod, ir.FunctionType(ir.VoidType(), [dbl.as_pointer()] * (n_pointers + 1)), name=name)
+    pointers, params = fn.args[:n_pointers], fn.args[n_pointers]
+    entry, loop, block, done = (fn.append_basic_block(label) for label in ("entry", "loop", "block", "done"))
+    b = ir.IRBuilder(entry)
+
+    def splat(x):
+        v = ir.Constant(v4, ir.Undefined)
+        for lane in range(4):
+            v = b.insert_element(v, x, ir.Constant(ir.IntType(32), lane))
+        return v
+
+    def scalar(k):
+        return b.load(b.gep(params, [ir.Constant(i64, k)]), align=8)
+
+    n = b.fptosi(scalar(0), i64)
+    doubles = [scalar(k + 1) for k in range(n_doubles)]
+    t = pytypes.SimpleNamespace(
+        v4=v4, splat=splat, const=lambda x: ir.Constant(v4, [float(x)] * 4), i64=lambda k: ir.Constant(i64, k),
+        fma=ir.Function(mod, ir.FunctionType(v4, [v4, v4, v4]), name="llvm.fma.v4f64"),
+        sqrt=ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.sqrt.v4f64"),
+        fabs=ir.Function(mod, ir.FunctionType(v4, [v4]), name="llvm.fabs.v4f64"),
+        vec=lambda pointer, index: b.bitcast(b.gep(pointer, [index]), v4.as_pointer()), n=n, setup={})
+    body(b, None, pointers, doubles, t)
+    b.branch(loop)
+    b.position_at_end(loop)
+    g = b.phi(i64)
+    g.add_incoming(ir.Constant(i64, 0), entry)
+    b.cbranch(b.icmp_signed("<", g, n), block, done)
+    b.position_at_end(block)
+    body(b, g, pointers, doubles, t)
+    g.add_incoming(b.add(g, ir.Constant(i64, 4)), b.block)
+    b.branch(loop)
+    b.position_at_end(done)
+    b.ret_void()
+    machine = llvm.Target.from_default_triple().create_target_machine(
+        cpu=llvm.get_host_cpu_name(), features=llvm.get_host_cpu_features().flatten(), opt=3)
+    compiled = llvm.parse_assembly(str(mod))
+    compiled.verify()
+    engine = llvm.create_mcjit_compiler(compiled, machine)
+    engine.finalize_object()
+    address = engine.get_function_address(name)
+    call = ctypes.CFUNCTYPE(None, *([ctypes.c_void_p] * (n_pointers + 1)))(address)
+    return address, engine, call
+
+
+def field(b, t, va, vb, vba, c1, s1, c2, s2, p1, p2):
+    """The vector field in IR (builder ``b``, helpers ``t`` of :func:`compile_loop`; ``va``, ``vb``,
+    ``vba``: alpha, beta and beta / alpha as vectors) with :func:`ldpend.fast._parts`' and
+    :func:`ldpend.fast._field`'s operations in their order: ``(x, s, alpha x, 1/D, u, v, k, p1',
+    p2')`` with x = cos(dth), s = sin(dth), D = beta - (alpha x)^2, u = theta1', v = theta2',
+    k = alpha s u v (the paper's Eq. (4) in the variables (cos theta_i, sin theta_i, p_i))."""
+    x = b.fadd(b.fmul(c1, c2), b.fmul(s1, s2))
+    s = b.fsub(b.fmul(s1, c2), b.fmul(c1, s2))
+    ax = b.fmul(va, x)
+    inv = b.fdiv(t.const(1.0), b.fsub(vb, b.fmul(ax, ax)))
+    u = b.fmul(b.fsub(p1, b.fmul(ax, p2)), inv)
+    v = b.fmul(b.fsub(b.fmul(vb, p2), b.fmul(ax, p1)), inv)
+    k = b.fmul(b.fmul(b.fmul(va, s), u), v)
+    return x, s, ax, inv, u, v, k, b.fsub(b.fneg(k), b.fmul(vba, s1)), b.fsub(k, s2)
+
+
+def _panel_body(wn, hx, hw):
+    """The IR body of :func:`panel_rules` (see there) for the rules ``wn``, ``hx``, ``hw``."""
+    n_nodes = wn.size
+    nh = 2 * n_nodes
+
+    def body(b, g, pointers, doubles, t):
+        st, halves, values, kinds, fv_out, dfv_out = pointers
+        alpha, beta, kappa, lam = doubles
+        c = t.const
+        if g is None:
+            t.setup.update(va=t.splat(alpha), vb=t.splat(beta), vba=t.splat(b.fdiv(beta, alpha)), vk=t.splat(kappa),
+                           vl=t.splat(lam))
+            return
+        va, vb, vba, vk, vl = (t.setup[key] for key in ("va", "vb", "vba", "vk", "vl"))
+        lanes = t.n
+
+        def at(pointer, row):  # element ``row * lanes + g``: lanes g..g+3 of row ``row``
+            return t.vec(pointer, b.add(b.mul(t.i64(row), lanes), g))
+
+        half = b.load(at(halves, 0), align=8)
+        fv = [[None] * n_nodes for _ in range(4)]
+        dfv = [[None] * n_nodes for _ in range(4)]
+        for m in range(n_nodes):
+            c1, s1, c2, s2, p1, p2 = (b.load(at(st, 6 * m + v), align=8) for v in range(6))
+            x, s, ax, inv, u, v, k, q1, q2 = field(b, t, va, vb, vba, c1, s1, c2, s2, p1, p2)
+            w = b.fsub(u, v)  # ldpend.fast._node_fields' derivatives, its operations in its order
+            xd = b.fmul(b.fneg(s), w)
+            sd = b.fmul(x, w)
+            dd = b.fmul(b.fmul(b.fmul(c(-2.0), va), ax), xd)
+            ud = b.fmul(b.fsub(b.fsub(q1, b.fmul(va, b.fadd(b.fmul(xd, p2), b.fmul(x, q2)))), b.fmul(u, dd)), inv)
+            vd = b.fmul(b.fsub(b.fsub(b.fmul(vb, q2), b.fmul(va, b.fadd(b.fmul(xd, p1), b.fmul(x, q1)))),
+                               b.fmul(v, dd)), inv)
+            kd = b.fmul(va, b.fadd(b.fadd(b.fmul(b.fmul(sd, u), v), b.fmul(b.fmul(s, ud), v)),
+                                   b.fmul(b.fmul(s, u), vd)))
+            fv[0][m], fv[1][m], fv[2][m], fv[3][m] = u, v, q1, q2
+            dfv[0][m], dfv[1][m] = b.fmul(ud, half), b.fmul(vd, half)
+            dfv[2][m] = b.fmul(b.fsub(b.fneg(kd), b.fmul(b.fmul(vba, c1), u)), half)
+            dfv[3][m] = b.fmul(b.fsub(kd, b.fmul(c2, v)), half)
+        for i in range(4):
+            f, df = fv[i], dfv[i]
+            for m in range(n_nodes):
+                b.store(f[m], at(fv_out, i * n_nodes + m), align=8)
+                b.store(df[m], at(dfv_out, i * n_nodes + m), align=8)
+            ab = [b.call(t.fabs, [f[m]]) for m in range(n_nodes)]
+            lo, hi = ab[0], ab[0]
+            pos, neg = b.fcmp_ordered(">", f[0], c(0.0)), b.fcmp_ordered("<", f[0], c(0.0))
+            for m in range(1, n_nodes):
+                lo = b.select(b.fcmp_ordered("<", ab[m], lo), ab[m], lo)
+                hi = b.select(b.fcmp_ordered(">", ab[m], hi), ab[m], hi)
+                pos = b.or_(pos, b.fcmp_ordered(">", f[m], c(0.0)))
+                neg = b.or_(neg, b.fcmp_ordered("<", f[m], c(0.0)))
+            plain = c(0.0)
+            for m in range(n_nodes):
+                plain = b.fadd(plain, b.fmul(c(wn[m]), b.call(t.sqrt, [ab[m]])))
+            hv = [c(0.0)] * nh
+            for q in range(n_nodes):
+                hv = [b.call(t.fma, [c(hx[q, mm]), f[q], hv[mm]]) for mm in range(nh)]
+                hv = [b.call(t.fma, [c(hx[n_nodes + q, mm]), df[q], hv[mm]]) for mm in range(nh)]
+            herm = c(0.0)
+            for mm in range(nh):
+                herm = b.call(t.fma, [c(hw[mm]), b.call(t.sqrt, [b.call(t.fabs, [hv[mm]])]), herm])
+            careful = b.or_(b.and_(pos, neg), b.fcmp_ordered("<", lo, b.fmul(vl, hi)))
+            value = b.select(careful, c(0.0), b.select(b.fcmp_ordered("<", lo, b.fmul(vk, hi)), herm, plain))
+            b.store(value, at(values, i), align=8)
+            b.store(b.select(careful, c(1.0), c(0.0)), at(kinds, i), align=8)
+
+    return body
+
+
+def build_panel_rules(wn, hx, hw):
+    """Compile :func:`panel_rules`' function for the plain rule's weights ``wn`` (``n_nodes``), the
+    Hermite rule ``hx`` (2 ``n_nodes``, 2 ``n_nodes``) and ``hw`` (2 ``n_nodes``) of
+    :func:`ldpend._quadrature.hermite_gauss`, and ``p = 1/2``: ``(address, engine, call)`` as
+    :func:`compile_loop` returns them (no cache; :func:`panel_rules` keeps one per process)."""
+    wn, hx, hw = (np.asarray(a, dtype=np.float64) for a in (wn, hx, hw))
+    return compile_loop("panel_rules", 6, PARAMS - 1, _panel_body(wn, hx, hw))
+
+
+def panel_rules(wn, hx, hw, p):
+    r"""The address of a compiled function that does the fast mode's per-panel rules for 4 lanes
+    at a time, or 0 where there is none (``p != 1/2``, ``wn.size != 6``, or llvmlite failed).
+
+    The function is ``void f(st, halves, values, kinds, fv, dfv, params)`` (pointers to doubles,
+    C order), ``lanes = params[0]`` a multiple of 4, ``params[1:5] = (alpha, beta, kappa,
+    kappa_hermite)``:
+
+    * ``st`` (``n_nodes``, 6, lanes): the states at the panel's nodes, as the kernel queues them;
+      ``halves`` (lanes): each lane's half-width of the panel (dt/dx);
+    * ``fv``, ``dfv`` (4, ``n_nodes``, lanes), out: f_i and d f_i / dx at the nodes, the values
+      of :func:`ldpend.fast._node_fields`;
+    * ``kinds`` (4, lanes), out: 1 where component i of a lane takes the careful quadrature (a sign
+      change on the nodes, or min |f_i| < kappa_hermite max |f_i|), else 0;
+    * ``values`` (4, lanes), out: the integral over [-1, 1] of |f_i|^(1/2) by the plain rule
+      (``sum_m wn[m] |f_i(x_m)|^(1/2)``, where min |f_i| >= kappa max |f_i|) or by the Hermite rule
+      (:func:`ldpend.fast._hermite_rule`, the Gauss rule of ``hw`` on the Hermite interpolant), 0
+      for a careful component.
+
+    Compiled once per process and set of rules (a few tenths of a second; the first call pays it)."""
+    wn, hx, hw = (np.asarray(a, dtype=np.float64) for a in (wn, hx, hw))
+    if p != 0.5 or wn.size != 6:
+        return 0
+    key = (wn.tobytes(), hx.tobytes(), hw.tobytes())
+    with _lock:
+        if key not in _built:
+            try:
+                address, engine, _ = build_panel_rules(wn, hx, hw)
+                _built[key] = (int(address), engine)
+            except Exception:  # pragma: no cover - llvmlite cannot build for this CPU: numba's code
+                _built[key] = (0, None)
+        return _built[key][0]
+
+
+def _transpose(b, rows):
+    """The 4 x 4 transpose of four ``<4 x double>`` (``out[c][k] = rows[k][c]``), by shuffles."""
+    from llvmlite import ir
+
+    def mask(*idx):
+        return ir.Constant(ir.VectorType(ir.IntType(32), 4), list(idx))
+
+    r0, r1, r2, r3 = rows
+    t0, t1 = b.shuffle_vector(r0, r1, mask(0, 4, 1, 5)), b.shuffle_vector(r0, r1, mask(2, 6, 3, 7))
+    t2, t3 = b.shuffle_vector(r2, r3, mask(0, 4, 1, 5)), b.shuffle_vector(r2, r3, mask(2, 6, 3, 7))
+    return [b.shuffle_vector(t0, t2, mask(0, 1, 4, 5)), b.shuffle_vector(t0, t2, mask(2, 3, 6, 7)),
+            b.shuffle_vector(t1, t3, mask(0, 1, 4, 5)), b.shuffle_vector(t1, t3, mask(2, 3, 6, 7))]
+
+
+def _careful_body(minv_t, xs):
+    """The IR body of :func:`careful_start` (see there) for the matrix ``minv_t`` and scan points ``xs``."""
+    nd = minv_t.shape[0]
+
+    def body(b, g, pointers, doubles, t):
+        if g is None:
+            t.setup["row"] = b.fptosi(doubles[0], t.n.type)
+            return
+        datas_t, coefs, work = pointers
+        c = t.const
+        row = t.setup["row"]
+        dm = [b.load(t.vec(datas_t, b.add(b.mul(t.i64(m), row), g)), align=8) for m in range(nd)]
+        coef = [c(0.0)] * nd  # ldpend._quadrature.careful_sized's coefficients, its operations in its order
+        for m in range(nd):
+            coef = [b.call(t.fma, [c(minv_t[m, k]), dm[m], coef[k]]) for k in range(nd)]
+        for k0 in range(0, nd, 4):
+            for lane, v in enumerate(_transpose(b, coef[k0:k0 + 4])):
+                b.store(v, t.vec(coefs, b.add(b.mul(b.add(g, t.i64(lane)), t.i64(nd)), t.i64(k0))), align=8)
+        values, slopes = [], []
+        for x in xs:  # P and P' at the margins' scan points, Horner as careful_sized
+            vx = c(x)
+            f = coef[nd - 1]
+            for k in range(nd - 2, -1, -1):
+                f = b.call(t.fma, [f, vx, coef[k]])
+            d = b.fmul(c(nd - 1), coef[nd - 1])
+            for k in range(nd - 2, 0, -1):
+                d = b.call(t.fma, [d, vx, b.fmul(c(k), coef[k])])
+            values.append(f)
+            slopes.append(d)
+        for lane, (f, d) in enumerate(zip(_transpose(b, values), _transpose(b, slopes))):
+            r = b.add(g, t.i64(lane))
+            b.store(f, t.vec(work, b.mul(b.add(b.mul(r, t.i64(2)), t.i64(1)), t.i64(4))), align=8)
+            b.store(d, t.vec(work, b.mul(b.add(b.mul(r, t.i64(2)), t.i64(2)), t.i64(4))), align=8)
+
+    return body
+
+
+def careful_start(minv_t, xn):
+    r"""The address of a compiled function that does the first two stages of the careful
+    quadrature (:func:`ldpend._quadrature.careful_sized`) for four components at a time, or 0
+    where there is none (``minv_t`` not 12 x 12, i.e. not the Hermite interpolant on 6 nodes, or
+    llvmlite failed).
+
+    The function is ``void f(datas_t, coefs, work, params)``, ``params = [nc, stride]``: from the
+    node data of components ``c < nc`` laid out as ``datas_t[datum, c]`` (row length ``stride``, at
+    least ``nc`` rounded up to 4), the interpolant's monomial coefficients
+    ``coefs[c, k] = sum_m minv_t[m, k] datas[c, m]`` (in that order of m, by fused multiply-adds)
+    and P and P' at the four scan points of the margins, ``work[1 + 2c, :]`` and ``work[2 + 2c, :]``
+    (Horner, as there): the same values bit for bit, the components side by side in a register
+    (``coefs`` and ``work`` of :func:`ldpend._quadrature.workspace`; the rows up to ``nc`` rounded up
+    to 4 are written).  Compiled once per process and matrix."""
+    from . import _quadrature as _q
+
+    minv_t, xn = np.asarray(minv_t, dtype=np.float64), np.asarray(xn, dtype=np.float64)
+    if minv_t.shape != (12, 12) or xn.size != 6 or _q.N_MARGIN != 1:
+        return 0
+    n = xn.size
+    nm = _q.N_MARGIN + 1
+    xs = [float(_q._scan_point(xn, q)) for q in range(nm)]
+    xs += [float(_q._scan_point(xn, _q.N_MARGIN + n + 1 + q)) for q in range(nm)]
+    key = ("careful", minv_t.tobytes(), np.array(xs).tobytes())
+    with _lock:
+        if key not in _built:
+            try:
+                address, engine, _ = compile_loop("careful_start", 3, 1, _careful_body(minv_t, xs))
+                _built[key] = (int(address), engine)
+            except Exception:  # pragma: no cover - llvmlite cannot build for this CPU: numba's code
+                _built[key] = (0, None)
+        return _built[key][0]
