@@ -968,15 +968,26 @@ def _hermite_seconds(hf, hd, n_nodes, hx, hw, p, hv, block):
 
 
 @numba.njit(error_model="numpy")
-def _careful_all(minv_t, datas, xn, tx, tw, p, ws, chunk, items, values):
+def _careful_all(minv_t, datas, xn, tx, tw, p, ws, chunk, items, values, simd_f, datas_t):
     """``ldpend._quadrature.careful_batch`` on ``datas`` in batches of ``chunk`` (compiled for
     constant sizes at 6 nodes and 8-node Jacobi rules, as the kernel ``fast._panels_6_8``); each
     interpolant's item count (the workspace's ``n_items``: the zeros and minima of |P| its scan
-    found) goes to ``items``, its integral to ``values``."""
+    found) goes to ``items``, its integral to ``values``.  With ``simd_f`` = the kernel's
+    ``fast._simd_functions(...)[1:]`` (not 0), as the kernel does it since session 18: the first
+    stages by ``ldpend._simd.careful_start`` (the data transposed into ``datas_t``, (12, chunk)),
+    the rest by ``careful_given`` with the pieces by ``ldpend._simd.jacobi_pieces``."""
     constant = xn.size == 6 and datas.shape[1] == 12 and tx.shape[1] == 8
+    params = np.array([0.0, datas_t.shape[1]])
     for c0 in range(0, datas.shape[0], chunk):
         nc = min(chunk, datas.shape[0] - c0)
-        if constant:
+        if simd_f[0] != 0:
+            for c in range(nc):
+                for m in range(12):
+                    datas_t[m, c] = datas[c0 + c, m]
+            params[0] = nc
+            _hs._call4(simd_f[0], datas_t.ctypes.data, ws[0].ctypes.data, ws[1].ctypes.data, params.ctypes.data)
+            fast._q.careful_given(minv_t, datas[c0:c0 + nc], nc, xn, tx, tw, p, ws, 6, 12, 8, simd_f[1])
+        elif constant:
             fast._q.careful_sized(minv_t, datas[c0:c0 + nc], nc, xn, tx, tw, p, ws, 6, 12, 8)
         else:
             fast._q.careful_batch(minv_t, datas[c0:c0 + nc], nc, xn, tx, tw, p, ws)
@@ -985,7 +996,7 @@ def _careful_all(minv_t, datas, xn, tx, tw, p, ws, chunk, items, values):
 
 
 @numba.njit(error_model="numpy")
-def _careful_seconds(minv_t, datas, xn, tx, tw, p, ws, chunk, items, block):
+def _careful_seconds(minv_t, datas, xn, tx, tw, p, ws, chunk, items, block, simd_f, datas_t):
     """The time :func:`_careful_all` takes on ``datas``, each ``block`` of them (a few hundred:
     within the caches, as the kernel's, which it has just computed) timed on its second run."""
     seconds = 0.0
@@ -994,10 +1005,10 @@ def _careful_seconds(minv_t, datas, xn, tx, tw, p, ws, chunk, items, block):
         d = datas[b0:b0 + block]
         it = items[b0:b0 + block]
         v = values[b0:b0 + block]
-        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it, v)
+        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it, v, simd_f, datas_t)
         with numba.objmode(t0="f8"):
             t0 = time.perf_counter()
-        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it, v)
+        _careful_all(minv_t, d, xn, tx, tw, p, ws, chunk, it, v, simd_f, datas_t)
         with numba.objmode(t1="f8"):
             t1 = time.perf_counter()
         seconds += t1 - t0
@@ -1369,6 +1380,10 @@ def part_budget():
     hv = np.empty(2 * n_nodes)
     chunk = 4 * fast.BATCH  # the kernel's careful batches: the components of one panel of every lane
     ws = Q.workspace(chunk, 2 * n_nodes, n_nodes, n_jacobi)
+    no_simd = np.zeros(2, dtype=np.int64)
+    with_simd = fast._simd_functions(fast._rules(rtol, 0.5), 0.5, fast.BATCH)[1:]
+    assert np.all(with_simd != 0)
+    datas_t = np.zeros((2 * n_nodes, chunk))
     datas, values, signs, items, hfs, hds, samples, lane_batches = [], [], [], [], [], [], [], []
     plain = total = zeros = 0
     floor_s = fast_s = 0.0
@@ -1406,7 +1421,7 @@ def part_budget():
                                                                     0.5 * width, fast.KAPPA, fast.KAPPA_HERMITE)
                 it = np.empty(len(d), dtype=np.int64)
                 val = np.empty(len(d))
-                _careful_all(hinv, d, xn, tx, tw, 0.5, ws, chunk, it, val)
+                _careful_all(hinv, d, xn, tx, tw, 0.5, ws, chunk, it, val, no_simd, datas_t)
                 plain += n_plain
                 zeros += n_zeros
                 total += 4 * n_pan
@@ -1436,19 +1451,28 @@ def part_budget():
                  f"{fast.KAPPA_HERMITE} max|f|; fast._hermite_rule) {n_herm} ({100 * n_herm / total:.1f} %), "
                  f"{1e9 * herm_s / max(1, n_herm):.0f} ns each, {1e3 * herm_s / n_points:.2f} ms per point; "
                  f"careful quadrature {len(datas)} ({100 * len(datas) / total:.1f} %)\n")
-    lines.append(f"{'careful component':48s} {'count':>8s} {'share':>7s} {'ns each':>8s} {'ms/point':>9s}\n")
-    careful_ms = sign_ms = sign_ns = 0.0
+    lines.append(f"{'careful component':48s} {'count':>8s} {'share':>7s} {'ns each':>8s} {'ms/point':>9s} "
+                 f"{'numba ns':>9s} {'numba ms':>9s}\n")
+    careful_ms = sign_ms = sign_ns = careful_numba_ms = 0.0
     for name, sel in kinds:
         d = np.ascontiguousarray(datas[sel])
         it = np.empty(len(d), dtype=np.int64)
-        best = min(_careful_seconds(hinv, d, xn, tx, tw, 0.5, ws, chunk, it, 512) for _ in range(3))
-        ms = 1e3 * best / n_points
+        best, best_numba = (min(_careful_seconds(hinv, d, xn, tx, tw, 0.5, ws, chunk, it, 512, f, datas_t)
+                                for _ in range(3)) for f in (with_simd, no_simd))
+        ms, ms_numba = 1e3 * best / n_points, 1e3 * best_numba / n_points
         careful_ms += ms
+        careful_numba_ms += ms_numba
         if sel is signs:
             sign_ms = ms
             sign_ns = 1e9 * best / max(1, len(d))
         lines.append(f"{name:48s} {len(d):8d} {100 * len(d) / total:6.1f}% {1e9 * best / max(1, len(d)):8.0f} "
-                     f"{ms:9.2f}\n")
+                     f"{ms:9.2f} {1e9 * best_numba / max(1, len(d)):9.0f} {ms_numba:9.2f}\n")
+    simd_values = np.empty(len(datas))
+    _careful_all(hinv, datas, xn, tx, tw, 0.5, ws, chunk, np.empty(len(datas), dtype=np.int64), simd_values,
+                 with_simd, datas_t)
+    assert np.array_equal(simd_values, values)
+    lines.append(f"(ns each, ms/point: as the kernel does it, its first stages and its pieces by ldpend._simd; "
+                 f"numba: by numba's code alone, fast.simd(False); the same integrals bit for bit, asserted)\n")
     # the arithmetic alone, at every node and for every sign change (everything else left out)
     node_s = sum(_best_seconds(lambda: _ideal_nodes(tc, d, wn, pend.alpha, pend.beta)) for pend, tc, d in samples)
     node_ns = 1e9 * node_s / sum(len(d) for _, _, d in samples)
@@ -1552,7 +1576,8 @@ def part_budget():
                  f"kept; the same values bit for bit on every panel) {lane_ns:.0f} ns, "
                  f"{1e-6 * lanes_pt * lane_ns:.2f} ms per point ({lanes_pt:.0f} panels per point and lane, base "
                  f"panels)\n")
-    lines.append(f"careful quadrature in all: {careful_ms:.2f} ms per point; heyoka's bare flow (the floor) "
+    lines.append(f"careful quadrature in all: {careful_ms:.2f} ms per point (by numba's code alone "
+                 f"{careful_numba_ms:.2f}); heyoka's bare flow (the floor) "
                  f"{floor_ms:.2f} ms per point, so fast/floor <= 1.5 leaves {0.5 * floor_ms:.2f} ms per point for "
                  f"all of the LD's work (panels, node states, fields, plain and careful quadrature); the panels with "
                  f"a sign change alone take {sign_ms:.2f} ({sign_ms / (0.5 * floor_ms):.2f} of it)\n")

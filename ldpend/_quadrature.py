@@ -39,6 +39,8 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
+from ._heyoka_step import _call4
+
 
 @intrinsic
 def fma(typingctx, a, b, c):
@@ -166,6 +168,12 @@ _TA, _TB, _TFA, _TFB, _TX, _TFX, _TDX, _TOUT, _MFA, _MFB, _MXA, _MXB, _TX0 = ran
 _TC, _TKIND, _TACT, _MTASK = range(4)
 #: Task kinds: a zero of P, a zero of P' (a minimum of |P|), an event already known (a zero at a scan point).
 _ZERO, _DZERO, _KNOWN = 0, 1, 2
+#: The most pieces one segment can have (:func:`_segment`): its graded pieces double in width from
+#: the distance to the next zero, at least the smallest positive double, to half the segment, at
+#: most 1,076 doublings on each side.  The record of pieces (:func:`_segment_pieces`) of a
+#: :func:`workspace` holds this many and 32 more per interpolant (in the benchmark's panels a
+#: careful component has 2 to 3): it is integrated and emptied before a segment could overflow it.
+_SEGMENT_PIECES = 2 * 1076 + 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -319,6 +327,65 @@ def _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work, nd, nq):
     k = (1 if (ra and lo == a) else 0) + (2 if (rb and hi == b) else 0)
     total += _rule(coef, tx, tw, k, lo, hi, p, work, nd, nq)
     return total
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _segment_pieces(c, a, b, ra, rb, dl, dr, pieces, mark, npc):
+    """:func:`_segment`'s pieces, recorded instead of integrated: piece ``i = npc, npc + 1, ...``
+    gets ``pieces[:, i] = (c, lo, hi, k)`` (interpolant, ends, rule) and ``mark[i] = 0``, its last
+    ``mark = 1`` (the end of a segment), in the order in which :func:`_segment` adds them; returns
+    the new count.  (For :func:`_fold_pieces`, after :mod:`ldpend._simd`'s rules have run on them.)"""
+    lo = a
+    hi = b
+    s = a - dl
+    while lo - s < 0.5 * (hi - lo):
+        w = lo - s
+        npc = _piece(pieces, mark, npc, c, lo, lo + w, 1 if (ra and lo == a) else 0)
+        lo += w
+    s = b + dr
+    while s - hi < 0.5 * (hi - lo):
+        w = s - hi
+        npc = _piece(pieces, mark, npc, c, hi - w, hi, 2 if (rb and hi == b) else 0)
+        hi -= w
+    k = (1 if (ra and lo == a) else 0) + (2 if (rb and hi == b) else 0)
+    npc = _piece(pieces, mark, npc, c, lo, hi, k)
+    mark[npc - 1] = 1
+    return npc
+
+
+@nb.njit(cache=True, inline="always")
+def _piece(pieces, mark, i, c, lo, hi, k):
+    """Record piece ``i``: rule ``k`` on [lo, hi] of interpolant ``c`` (:func:`_segment_pieces`)."""
+    pieces[0, i] = c
+    pieces[1, i] = lo
+    pieces[2, i] = hi
+    pieces[3, i] = k
+    mark[i] = 0
+    return i + 1
+
+
+@nb.njit(cache=True, inline="always")
+def _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out):
+    """The integrals of the recorded pieces ``i < npc`` (:func:`_segment_pieces`) by the compiled
+    rules at ``rule_f`` (:func:`ldpend._simd.jacobi_pieces`: each piece's :func:`_rule`, the same
+    value bit for bit), added up as :func:`_careful_sized` adds them: the pieces of a segment in
+    order (``sums[0]``), the segments of an interpolant in order (``sums[1]``); ``mark[i] = 2`` ends
+    interpolant ``pieces[0, i]``, whose total goes to ``out``.  The running sums carry over between
+    calls, so the result does not depend on where the pieces were cut into calls.  (``sums[2:]``
+    is the call's parameter block.)"""
+    if npc == 0:
+        return
+    sums[2] = npc  # the compiled function's parameter block: the count, the record's length
+    sums[3] = pieces.shape[1]
+    _call4(rule_f, pieces.ctypes.data, coefs.ctypes.data, values.ctypes.data, sums.ctypes.data + 16)
+    for i in range(npc):
+        sums[0] += values[i]
+        if mark[i] >= 1:
+            sums[1] += sums[0]
+            sums[0] = 0.0
+            if mark[i] == 2:
+                out[int(pieces[0, i])] = sums[1]
+                sums[1] = 0.0
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -488,11 +555,13 @@ def _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db):
 def workspace(n_calls, n_data, n_nodes, n_jacobi):
     """Work arrays for :func:`careful_batch` with up to ``n_calls`` interpolants of ``n_data``
     coefficients on ``n_nodes`` nodes (rules of ``n_jacobi`` nodes): ``(coefs, work, ev, items,
-    n_items, fw, iw, rule_work, scan, flagged, out)``; the results are in ``out[:nc]``."""
+    n_items, fw, iw, rule_work, scan, flagged, pieces, mark, values, sums, out)``; the results are
+    in ``out[:nc]`` (``pieces`` to ``sums``: the record of :func:`_segment_pieces`)."""
     n_pts = n_nodes + 2 + 2 * N_MARGIN
     # a scan interval gives two items at most (split by _hidden_pair), each item one task and
     # two more for a minimum that crosses zero, and two events
     n_tasks = n_calls * 6 * n_pts
+    n_pieces = (_SEGMENT_PIECES + 32 * n_calls + 3) // 4 * 4  # (the compiled rules run 4 at a time)
     return (np.empty((n_calls, n_data)),
             np.empty((1 + 2 * n_calls, 2 * N_MARGIN + 2)),
             np.empty((2, 4 * n_pts)),
@@ -505,6 +574,7 @@ def workspace(n_calls, n_data, n_nodes, n_jacobi):
             np.empty((2, max(16, n_jacobi))),
             np.empty((3, n_pts)),
             np.empty(n_pts, dtype=np.int64),
+            np.zeros((4, n_pieces)), np.zeros(n_pieces, dtype=np.int64), np.empty(n_pieces), np.zeros(4),
             np.empty(n_calls))
 
 
@@ -517,20 +587,22 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
     """:func:`_careful_sized` (see there), all of it."""
-    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, False)
+    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, False, 0)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def careful_given(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
+def careful_given(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, rule_f):
     """:func:`_careful_sized` with its first two stages already done: ``ws``' ``coefs[:nc]`` and the
     margins' rows of ``work`` (``work[1 + 2c]``, ``work[2 + 2c]``: P and P' at the scan points of
     the margins) hold what it would compute (:func:`ldpend._simd.careful_start`, the same values
-    bit for bit, four components at a time in SIMD registers)."""
-    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, True)
+    bit for bit, four components at a time in SIMD registers).  ``rule_f``: 0, or the address of
+    :func:`ldpend._simd.jacobi_pieces`' function for these rules (``tx``, ``tw``, ``p``), which
+    then integrates the pieces four at a time (:func:`_fold_pieces`)."""
+    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, True, rule_f)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given):
+def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_f):
     """Integrals over [-1, 1] of |P_c|^p for ``c < nc``, P_c the interpolant with monomial
     coefficients ``datas[c] @ minv_t``; the results go to ``ws[-1][:nc]`` (``ws``: :func:`workspace`).
 
@@ -556,7 +628,7 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given):
     13 % less time in issue 3, session 11 (``ldpend.fast._panels_6_8``; the ``fast_generic`` column of
     ``benchmarks/fast_ld.py --part cost``).
     """
-    coefs, work, ev, items, n_items, fw, iw, rule_work, scan, flagged, out = ws
+    coefs, work, ev, items, n_items, fw, iw, rule_work, scan, flagged, pieces, mark, values, sums, out = ws
     sx = scan[0]
     sf = scan[1]
     sd = scan[2]
@@ -673,8 +745,13 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given):
     if nt2 > nt:
         _refine(coefs, nd, fw, iw, nt, nt2)
     # Per interpolant: the events, sorted, then the pieces between -1, the events inside the
-    # panel, and 1.
+    # panel, and 1 (with rule_f: recorded, then integrated together, _fold_pieces; before the
+    # record could overflow, the pieces so far are integrated and folded in).
+    npc = 0
+    sums[0] = 0.0
+    sums[1] = 0.0
     for c in range(nc):
+        out[c] = 0.0
         ne = 0
         for s in range(n_items[c]):
             it = items[c, s]
@@ -700,12 +777,24 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given):
                 rb = _reach(ev, ne, b, True, False) == 0.0
                 dl = _reach(ev, ne, a, True, True)
                 dr = _reach(ev, ne, b, False, True)
-                total += _segment(coefs[c], tx, tw, a, b, ra, rb, dl, dr, p, rule_work, nd, nq)
+                if rule_f != 0:
+                    if npc > pieces.shape[1] - _SEGMENT_PIECES:
+                        _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
+                        npc = 0
+                    npc = _segment_pieces(c, a, b, ra, rb, dl, dr, pieces, mark, npc)
+                else:
+                    total += _segment(coefs[c], tx, tw, a, b, ra, rb, dl, dr, p, rule_work, nd, nq)
             if b == 1.0:
                 break
             a = b
             q += 1
-        out[c] = total
+        if rule_f != 0:
+            if npc > 0:
+                mark[npc - 1] = 2
+        else:
+            out[c] = total
+    if rule_f != 0:
+        _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -1,27 +1,35 @@
-r"""The fast mode's panel rules written in LLVM IR for SIMD: four trajectories in one register.
+r"""Parts of the fast mode's quadrature written in LLVM IR for SIMD: four at a time in one register.
 
-The fast mode's kernel (:func:`ldpend.fast._panels_sized`) computes, for every panel of every lane,
-the vector field and its derivative along the flow at the ``n_nodes`` nodes
-(:func:`ldpend.fast._node_fields`), decides which rule each component takes (the plain rule, the
-Hermite rule, or the careful quadrature) and applies the first two.  numba compiles that code one
-lane at a time: its loop vectoriser does not turn it into vector code, and the scalar square root
-alone costs 8.5 cycles here against 1.7 for the vector one (issue 3, session 17).
+numba compiles the fast mode's kernel (:func:`ldpend.fast._panels_sized`) one lane and one
+component at a time: its loop vectoriser does not turn that code into vector code, and a scalar
+square root costs 8.5 cycles here against 1.7 for a vector one (issue 3, session 17).  This
+module builds three of the kernel's steps by hand in LLVM IR on ``<4 x double>``, compiled by
+llvmlite (numba's own LLVM binding) for this CPU:
 
-:func:`panel_rules` builds the same computation by hand in LLVM IR on ``<4 x double>`` (the
-lanes of a batch side by side, one register per quantity: the layout ``[row, variable, lane]`` in
-which the kernel already queues the node states), compiled by llvmlite (numba's own LLVM binding)
-for this CPU.  Both rules are computed for every component and the one the routing test picks is
-kept by a select, without a branch.  Every operation is the kernel's, in the kernel's order,
-with fused multiply-adds exactly where it has them (``llvm.fma``; no contraction, no fast-math),
-so the values are the kernel's bit for bit: ``tests/test_simd.py`` checks it, and the fast mode's
-LDs do not change with :func:`ldpend.fast.simd` on or off.
+* :func:`panel_rules`: per panel, the vector field and its derivative along the flow at the
+  nodes (:func:`ldpend.fast._node_fields`), which rule each component takes (the plain rule, the
+  Hermite rule, or the careful quadrature) and the first two rules, for the four lanes of a batch
+  side by side (one register per quantity: the layout ``[row, variable, lane]`` in which the
+  kernel queues the node states).  Both rules are computed for every component and the one the
+  routing test picks is kept by a select, without a branch.
+* :func:`careful_start`: the careful quadrature's first stages (:func:`ldpend._quadrature.careful_sized`:
+  the interpolant's coefficients, P and P' at the scan points of the margins), four components
+  side by side.
+* :func:`jacobi_pieces`: the Gauss--Jacobi rules on the pieces into which the careful quadrature
+  cuts a panel (:func:`ldpend._quadrature._rule`), four pieces side by side, each with its own
+  interpolant and rule (:func:`ldpend._quadrature._segment_pieces` records them,
+  :func:`ldpend._quadrature._fold_pieces` adds them up in the original order).
 
-:func:`compile_loop` is the general builder (a loop over groups of four of a count, a body that
-emits IR); ``benchmarks/fast_ld.py --part budget`` builds its own measurement kernels with it.
+Every operation is numba's, in numba's order, with fused multiply-adds exactly where it has them
+(``llvm.fma``; no contraction, no fast-math), so the values are the same bit for bit:
+``tests/test_simd.py`` checks each function against the numba code it replaces, and the fast
+mode's LDs do not change with :func:`ldpend.fast.simd` on or off.  :func:`compile_loop` is the
+general builder (a loop over groups of four, a body that emits IR);
+``benchmarks/fast_ld.py --part budget`` builds its measurement kernels with it too.
 
-Only the default case is built: 6 nodes and ``p = 1/2`` (the square root).  For any other
-resolution or exponent, or if llvmlite cannot compile for this CPU, :func:`panel_rules` returns 0
-and the kernel keeps its numba code.
+Only the default case is built: 6 nodes, and ``p = 1/2`` (the square root) for the rules.  For
+any other resolution or exponent, or if llvmlite cannot compile for this CPU, the functions
+return 0 and the kernel keeps numba's code.
 """
 
 from __future__ import annotations
@@ -32,7 +40,7 @@ import types as pytypes
 
 import numpy as np
 
-__all__ = ["compile_loop", "field", "panel_rules", "careful_start", "PARAMS"]
+__all__ = ["compile_loop", "field", "panel_rules", "careful_start", "jacobi_pieces", "PARAMS"]
 
 #: The length of the parameter block of :func:`panel_rules`' function: lanes, alpha, beta, kappa,
 #: kappa_hermite.
@@ -326,6 +334,77 @@ def careful_start(minv_t, xn):
         if key not in _built:
             try:
                 address, engine, _ = compile_loop("careful_start", 3, 1, _careful_body(minv_t, xs))
+                _built[key] = (int(address), engine)
+            except Exception:  # pragma: no cover - llvmlite cannot build for this CPU: numba's code
+                _built[key] = (0, None)
+        return _built[key][0]
+
+
+def _pieces_body(tx, tw, nd):
+    """The IR body of :func:`jacobi_pieces` (see there)."""
+    from llvmlite import ir
+
+    nq = tx.shape[1]
+
+    def body(b, g, pointers, doubles, t):
+        if g is None:
+            t.setup["n_rows"] = b.fptosi(doubles[0], t.n.type)
+            return
+        pieces, coefs, out = pointers
+        c = t.const
+
+        def row(r):  # lanes g..g+3 of row r of the record
+            return b.load(t.vec(pieces, b.add(b.mul(t.i64(r), t.setup["n_rows"]), g)), align=8)
+
+        which, lo, hi, k = row(0), row(1), row(2), row(3)
+        # each lane's coefficients (its own interpolant's row of coefs), transposed to one
+        # register per coefficient
+        rows = [b.mul(b.fptosi(b.extract_element(which, ir.Constant(ir.IntType(32), lane)), t.n.type), t.i64(nd))
+                for lane in range(4)]
+        coef = []
+        for k0 in range(0, nd, 4):
+            coef += _transpose(b, [b.load(t.vec(coefs, b.add(r, t.i64(k0))), align=8) for r in rows])
+        is1, is2, is3 = (b.fcmp_ordered("==", k, c(float(j))) for j in (1, 2, 3))
+
+        def by_rule(table, m):  # table[k, m] for each lane's k
+            v = c(table[0, m])
+            for flag, j in ((is1, 1), (is2, 2), (is3, 3)):
+                v = b.select(flag, c(table[j, m]), v)
+            return v
+
+        half = b.fmul(c(0.5), b.fsub(hi, lo))  # ldpend._quadrature._rule's operations, in its order
+        xs = [b.fadd(lo, b.fmul(half, b.fadd(by_rule(tx, m), c(1.0)))) for m in range(nq)]
+        fs = [coef[nd - 1]] * nq
+        for d in range(nd - 2, -1, -1):
+            fs = [b.call(t.fma, [fs[m], xs[m], coef[d]]) for m in range(nq)]
+        total = c(0.0)
+        for m in range(nq):
+            total = b.call(t.fma, [by_rule(tw, m), b.call(t.sqrt, [b.call(t.fabs, [fs[m]])]), total])
+        b.store(b.fmul(half, total), t.vec(out, g), align=8)
+
+    return body
+
+
+def jacobi_pieces(tx, tw, p, nd):
+    r"""The address of a compiled function that integrates the careful quadrature's pieces four at
+    a time, or 0 where there is none (``p != 1/2``, ``nd`` not a multiple of 4, or llvmlite failed).
+
+    The function is ``void f(pieces, coefs, out, params)``, ``params = [count, n_rows]``: for each
+    piece ``i < count`` (rounded up to 4; the record's unused columns must hold valid rows),
+    ``pieces[:, i] = (c, lo, hi, k)`` of :func:`ldpend._quadrature._segment_pieces` (``pieces`` has
+    ``n_rows`` columns), ``out[i]`` = rule ``k`` of ``(tx, tw)`` (:func:`ldpend._quadrature.rules`) applied to
+    |P_c|^(1/2) on [lo, hi], P_c the polynomial ``coefs[c, :nd]``: what
+    :func:`ldpend._quadrature._rule` returns, bit for bit, with the pieces side by side in a
+    register (each with its own interpolant and rule) and the rule's nodes as independent chains.
+    Compiled once per process and set of rules."""
+    tx, tw = np.asarray(tx, dtype=np.float64), np.asarray(tw, dtype=np.float64)
+    if p != 0.5 or nd % 4 != 0 or tx.shape[0] != 4:
+        return 0
+    key = ("pieces", tx.tobytes(), tw.tobytes(), nd)
+    with _lock:
+        if key not in _built:
+            try:
+                address, engine, _ = compile_loop("jacobi_pieces", 3, 1, _pieces_body(tx, tw, nd))
                 _built[key] = (int(address), engine)
             except Exception:  # pragma: no cover - llvmlite cannot build for this CPU: numba's code
                 _built[key] = (0, None)

@@ -412,8 +412,10 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
     then computes the fields at the nodes, the routing test and the plain and Hermite rules of four
     lanes at a time in SIMD registers; ``simd_f[1]``, :func:`ldpend._simd.careful_start`'s, which
     computes the careful quadrature's coefficients and margin values of four components at a time
-    (:func:`ldpend._quadrature.careful_given` does the rest).  The same values bit for bit either
-    way; the data copies, the rest of the careful quadrature and the sums stay here.
+    (:func:`ldpend._quadrature.careful_given` does the rest, with ``simd_f[2]``,
+    :func:`ldpend._simd.jacobi_pieces`' function, integrating its pieces four at a time).  The same
+    values bit for bit either way; the data copies, the rest of the careful quadrature and the sums
+    stay here.
     """
     fv, dfv, datas, ws, plain, which, hv, kinds, params, datas_t, params_c = work
     lanes = ld.size
@@ -481,7 +483,7 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
         if nc > 0 and start_f != 0:
             params_c[0] = nc
             _hs._call4(start_f, datas_t.ctypes.data, ws[0].ctypes.data, ws[1].ctypes.data, params_c.ctypes.data)
-            _q.careful_given(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi)
+            _q.careful_given(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi, simd_f[2])
         elif nc > 0:
             _q.careful_sized(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi)
         for j in range(lanes):
@@ -871,15 +873,17 @@ def _rules(tol, p):
 
 
 def _simd_functions(rules, p, lanes):
-    """The addresses ``[panel rules, careful start]`` of :mod:`ldpend._simd`'s functions for these
-    ``rules`` (:func:`_rules`) and ``p``, as the kernel takes them (``simd_f``, :func:`_panels_sized`);
-    0 for one that does not exist for them, and both 0 under ``simd(False)`` or if ``lanes`` is not a
-    multiple of 4."""
+    """The addresses ``[panel rules, careful start, Jacobi pieces]`` of :mod:`ldpend._simd`'s
+    functions for these ``rules`` (:func:`_rules`) and ``p``, as the kernel takes them (``simd_f``,
+    :func:`_panels_sized`); 0 for one that does not exist for them, all 0 under ``simd(False)`` or if
+    ``lanes`` is not a multiple of 4 (the pieces' only with the careful start: they are integrated
+    in :func:`ldpend._quadrature.careful_given`)."""
     xn, wn, hinv, tx, tw, hx, hw, _ = rules
-    out = np.zeros(2, dtype=np.int64)
+    out = np.zeros(3, dtype=np.int64)
     if _simd_switch["enabled"] and lanes % 4 == 0:
         out[0] = _simd.panel_rules(wn, hx, hw, p)
         out[1] = _simd.careful_start(hinv, xn)
+        out[2] = _simd.jacobi_pieces(tx, tw, p, hinv.shape[0]) if out[1] != 0 else 0
     return out
 
 

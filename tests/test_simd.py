@@ -145,8 +145,19 @@ def test_careful_start_is_the_careful_quadratures(seed, nc, p):
                                                           ws2[1].ctypes.data, params.ctypes.data)
     np.testing.assert_array_equal(ws2[0][:nc], ws[0][:nc])
     np.testing.assert_array_equal(ws2[1][1:1 + 2 * nc], ws[1][1:1 + 2 * nc])
-    Q.careful_given(hinv_t, datas, nc, xn, tx, tw, p, ws2, 6, 12, 8)
+    Q.careful_given(hinv_t, datas, nc, xn, tx, tw, p, ws2, 6, 12, 8, 0)
     np.testing.assert_array_equal(ws2[-1][:nc], ws[-1][:nc])
+    # and with the pieces integrated by _simd.jacobi_pieces (p = 1/2 only), in one call or cut into
+    # several (a record of 7 columns more than a segment can need: folded every few pieces)
+    rule_f = _simd.jacobi_pieces(tx, tw, p, 12)
+    assert (rule_f != 0) == (p == 0.5)
+    if rule_f:
+        for n_rows in (ws2[10].shape[1], Q._SEGMENT_PIECES + 7):
+            ws3 = list(ws2)
+            ws3[10:13] = [np.zeros((4, n_rows)), np.zeros(n_rows, dtype=np.int64), np.empty(n_rows)]
+            ws3[-1] = np.full(16, np.nan)
+            Q.careful_given(hinv_t, datas, nc, xn, tx, tw, p, tuple(ws3), 6, 12, 8, rule_f)
+            np.testing.assert_array_equal(ws3[-1][:nc], ws[-1][:nc])
 
 
 def test_careful_start_only_for_six_nodes():
