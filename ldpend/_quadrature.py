@@ -602,6 +602,13 @@ def careful_given(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, rule_f):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+def careful_either(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_f):
+    """:func:`careful_given` if ``given``, else :func:`careful_sized` (``rule_f`` ignored): for a
+    caller that takes either at run time with one inlined copy of the quadrature."""
+    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_f if given else 0)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_f):
     """Integrals over [-1, 1] of |P_c|^p for ``c < nc``, P_c the interpolant with monomial
     coefficients ``datas[c] @ minv_t``; the results go to ``ws[-1][:nc]`` (``ws``: :func:`workspace`).

@@ -480,12 +480,14 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
                     for m in range(n_nodes):
                         sacc += wn[m] * _q.powp(fv[i, m, j], p)
                     plain[i, j] = sacc
-        if nc > 0 and start_f != 0:
-            params_c[0] = nc
-            _hs._call4(start_f, datas_t.ctypes.data, ws[0].ctypes.data, ws[1].ctypes.data, params_c.ctypes.data)
-            _q.careful_given(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi, simd_f[2])
-        elif nc > 0:
-            _q.careful_sized(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi)
+        if nc > 0:
+            if start_f != 0:
+                params_c[0] = nc
+                _hs._call4(start_f, datas_t.ctypes.data, ws[0].ctypes.data, ws[1].ctypes.data, params_c.ctypes.data)
+            # one call site, so that the careful quadrature is inlined into the kernel once (twice,
+            # the kernel took minutes more to compile)
+            _q.careful_either(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi, start_f != 0,
+                              simd_f[2] if start_f != 0 else 0)
         for j in range(lanes):
             if k >= n_panels[j]:
                 continue
