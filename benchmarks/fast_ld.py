@@ -32,8 +32,8 @@ cost
     fast mode without its momentum scaling (before session 13), timed beside it; ``fast_kappa0.5``:
     the fast mode with the plain/careful switch of before session 14 (``fast.KAPPA = 0.5``), likewise;
     ``fast_careful``: without session 16's Hermite rule (``fast.KAPPA_HERMITE = fast.KAPPA``), likewise,
-    and how far it moves the LDs; ``fast_numba``: without session 18's SIMD panel rules
-    (``fast.simd(False)``), likewise, its LDs asserted equal to the fast mode's bit for bit.
+    and how far it moves the LDs; ``fast_numba``: without session 18's SIMD parts of the
+    quadrature (``ldpend._simd``, ``fast.simd(False)``), likewise, its LDs asserted equal to the fast mode's bit for bit.
     The fast mode is also timed at tol 5e-8 (``TOL11``: Taylor order 11, its default until
     session 11, when the tolerance 1e-8 moved to order 12; beside heyoka's floor at that
     tolerance) and 1e-10, and at 1e-8 with the kernel for any resolution (``fast_generic``:
@@ -563,8 +563,9 @@ def part_cost():
                  f"in its place, as before session 16): fast/fast_careful {tot.fast_ms / tot.fast_careful_ms:.3f}x; "
                  f"paper/fast_careful {tot.paper_ms / tot.fast_careful_ms:.2f}x; the {len(digits['fast'])} LDs move by "
                  f"at most {hermite_moved:.2g} (relative)\n")
-    lines.append(f"the SIMD panel rules (ldpend._simd: the fields at the nodes, the choice of rule and the plain and "
-                 f"Hermite rules of four lanes at a time in LLVM IR; fast_numba: numba's code instead, "
+    lines.append(f"the quadrature's SIMD parts (ldpend._simd, LLVM IR: the fields at the nodes, the choice of rule and "
+                 f"the plain and Hermite rules of four lanes at a time; the careful quadrature's coefficients, margin "
+                 f"values and Gauss-Jacobi pieces four at a time; fast_numba: numba's code instead, "
                  f"fast.simd(False), as before session 18): fast/fast_numba {tot.fast_ms / tot.fast_numba_ms:.3f}x, "
                  f"the same {len(digits['fast'])} LDs bit for bit (asserted); paper/fast_numba "
                  f"{tot.paper_ms / tot.fast_numba_ms:.2f}x, fast_numba/floor "

@@ -50,6 +50,20 @@ _lock = threading.Lock()
 _built: dict = {}  # key -> (address, engine) or (0, None); the engines must outlive the calls
 
 
+def _cached(key, build):
+    """The address ``build()`` compiles (``(address, engine, call)``, :func:`compile_loop`), built once
+    per process and key (its engine kept alive); 0 if building fails (then the kernel keeps numba's
+    code)."""
+    with _lock:
+        if key not in _built:
+            try:
+                address, engine, _ = build()
+                _built[key] = (int(address), engine)
+            except Exception:  # pragma: no cover - llvmlite cannot build for this CPU
+                _built[key] = (0, None)
+        return _built[key][0]
+
+
 def _initialise():
     import llvmlite.binding as llvm
 
@@ -244,15 +258,7 @@ def panel_rules(wn, hx, hw, p):
     wn, hx, hw = (np.asarray(a, dtype=np.float64) for a in (wn, hx, hw))
     if p != 0.5 or wn.size != 6:
         return 0
-    key = (wn.tobytes(), hx.tobytes(), hw.tobytes())
-    with _lock:
-        if key not in _built:
-            try:
-                address, engine, _ = build_panel_rules(wn, hx, hw)
-                _built[key] = (int(address), engine)
-            except Exception:  # pragma: no cover - llvmlite cannot build for this CPU: numba's code
-                _built[key] = (0, None)
-        return _built[key][0]
+    return _cached(("rules", wn.tobytes(), hx.tobytes(), hw.tobytes()), lambda: build_panel_rules(wn, hx, hw))
 
 
 def _transpose(b, rows):
@@ -329,15 +335,8 @@ def careful_start(minv_t, xn):
     nm = _q.N_MARGIN + 1
     xs = [float(_q._scan_point(xn, q)) for q in range(nm)]
     xs += [float(_q._scan_point(xn, _q.N_MARGIN + n + 1 + q)) for q in range(nm)]
-    key = ("careful", minv_t.tobytes(), np.array(xs).tobytes())
-    with _lock:
-        if key not in _built:
-            try:
-                address, engine, _ = compile_loop("careful_start", 3, 1, _careful_body(minv_t, xs))
-                _built[key] = (int(address), engine)
-            except Exception:  # pragma: no cover - llvmlite cannot build for this CPU: numba's code
-                _built[key] = (0, None)
-        return _built[key][0]
+    return _cached(("careful", minv_t.tobytes(), np.array(xs).tobytes()),
+                   lambda: compile_loop("careful_start", 3, 1, _careful_body(minv_t, xs)))
 
 
 def _pieces_body(tx, tw, nd):
@@ -400,12 +399,5 @@ def jacobi_pieces(tx, tw, p, nd):
     tx, tw = np.asarray(tx, dtype=np.float64), np.asarray(tw, dtype=np.float64)
     if p != 0.5 or nd % 4 != 0 or tx.shape[0] != 4:
         return 0
-    key = ("pieces", tx.tobytes(), tw.tobytes(), nd)
-    with _lock:
-        if key not in _built:
-            try:
-                address, engine, _ = compile_loop("jacobi_pieces", 3, 1, _pieces_body(tx, tw, nd))
-                _built[key] = (int(address), engine)
-            except Exception:  # pragma: no cover - llvmlite cannot build for this CPU: numba's code
-                _built[key] = (0, None)
-        return _built[key][0]
+    return _cached(("pieces", tx.tobytes(), tw.tobytes(), nd),
+                   lambda: compile_loop("jacobi_pieces", 3, 1, _pieces_body(tx, tw, nd)))

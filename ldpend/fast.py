@@ -33,6 +33,11 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    panels where :math:`f_i` vanishes or nearly does, locates its zeros (and the minima where it
    nearly vanishes) on the interpolating polynomial and integrates the pieces with Gauss--Jacobi
    rules that carry the :math:`|t - t_0|^p` cusp (any :math:`0 < p \le 1`).
+4. **Four at a time**: at the default resolution the fields at the nodes, the choice of rule, the
+   plain and Hermite rules (four lanes per register) and the careful quadrature's coefficients,
+   margin values and Gauss--Jacobi pieces (four components or pieces per register) run as LLVM IR
+   written for SIMD (:mod:`ldpend._simd`, issue 3's session 18), the same values bit for bit as
+   numba's code, which :func:`simd` switches back to.
 
 The mode's tolerance is ``tol = min(rtol, atol)``, a target for the LD's relative error.
 heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it)
