@@ -164,10 +164,11 @@ def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
 @contextlib.contextmanager
 def simd(enabled):
     """Temporarily turn the quadrature's SIMD functions (:mod:`ldpend._simd`) on or off (on by
-    default, where they exist: the panel rules for 6 nodes and ``p = 1/2``, the careful quadrature's
-    first stages for 6 nodes).  Off, the kernel computes the fields at the nodes, the plain and
-    Hermite rules and the careful quadrature's coefficients one lane and one component at a time in
-    numba, as it did until issue 3's session 18; the LDs are the same bit for bit either way
+    default, where they exist: the panel rules and the careful quadrature's Gauss--Jacobi pieces for
+    6 nodes and ``p = 1/2``, the careful quadrature's first stages for 6 nodes).  Off, the kernel
+    computes the fields at the nodes, the plain and Hermite rules, and the careful quadrature's
+    coefficients and pieces one lane, component or piece at a time in numba, as it did until issue
+    3's session 18; the LDs are the same bit for bit either way
     (``tests/test_simd.py``), only the time differs (for the benchmark's comparison).
 
     >>> with simd(False):
@@ -412,7 +413,7 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
     over its components, so its result depends neither on the other columns nor on how its panels
     are split between calls.
 
-    ``simd_f``: two addresses, 0 where there is none (:func:`_simd_functions`): ``simd_f[0]``,
+    ``simd_f``: three addresses, 0 where there is none (:func:`_simd_functions`): ``simd_f[0]``,
     :func:`ldpend._simd.panel_rules`' function for these rules (``lanes`` a multiple of 4), which
     then computes the fields at the nodes, the routing test and the plain and Hermite rules of four
     lanes at a time in SIMD registers; ``simd_f[1]``, :func:`ldpend._simd.careful_start`'s, which
@@ -492,7 +493,7 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
             # one call site, so that the careful quadrature is inlined into the kernel once (twice,
             # the kernel took minutes more to compile)
             _q.careful_either(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi, start_f != 0,
-                              simd_f[2] if start_f != 0 else 0)
+                              simd_f[2])
         for j in range(lanes):
             if k >= n_panels[j]:
                 continue
@@ -509,7 +510,7 @@ def _panel_work(lanes, n_nodes, n_jacobi):
     """Work arrays of :func:`_panels` for ``lanes`` columns."""
     return (np.empty((4, n_nodes, lanes)), np.empty((4, n_nodes, lanes)), np.empty((4 * lanes, 2 * n_nodes)),
             _q.workspace(4 * lanes, 2 * n_nodes, n_nodes, n_jacobi), np.empty((4, lanes)),
-            np.empty((4, lanes), dtype=np.int64), np.empty(2 * n_nodes), np.empty((4, lanes)), np.empty(5),
+            np.empty((4, lanes), dtype=np.int64), np.empty(2 * n_nodes), np.empty((4, lanes)), np.empty(_simd.PARAMS),
             np.zeros((2 * n_nodes, 4 * lanes)), np.zeros(2))
 
 
