@@ -16,12 +16,12 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(VENV)/.installed-test: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[test,book]'
+$(VENV)/.installed-test: pyproject.toml constraints.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test,book]'
 	touch $@
 
-$(VENV)/.installed-book: pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e '.[book]'
+$(VENV)/.installed-book: pyproject.toml constraints.txt | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[book]'
 	touch $@
 
 # unit, property and CLI tests; then every notebook under nbval at the test profile (the stored
