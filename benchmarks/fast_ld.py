@@ -448,10 +448,11 @@ def without_quadrature():
 
 
 def generic_kernel():
-    """The fast mode with the kernel for any resolution (``fast._run_batch``) in place of the one
-    compiled for the default resolution's sizes (``fast._run_batch_6_8``; a context manager): what
-    the constant sizes save (the two give the same LDs bit for bit, ``tests/test_heyoka_step.py``)."""
-    return mock.patch.object(fast, "_kernel_for", lambda n_nodes, n_jacobi: fast._run_batch)
+    """The fast mode with the kernel for any resolution (``fast._run_batch``, numba's code) in place of
+    the ones compiled for the default resolution's sizes (``fast._run_batch_simd``,
+    ``fast._run_batch_6_8``; a context manager): against the second (``fast_numba``), what the
+    constant sizes save (the three give the same LDs bit for bit, ``tests/test_heyoka_step.py``)."""
+    return mock.patch.object(fast, "_kernel_for", lambda n_nodes, n_jacobi, with_simd=False: fast._run_batch)
 
 
 def kappa(value):
@@ -529,9 +530,10 @@ def part_cost():
                  f"{(tot.dense_only_ms - tot.floor_heyoka_ms) / n:.3g} ms (dense_only = fast mode without its "
                  f"quadrature: {tot.dense_only_ms / tot.floor_heyoka_ms:.2f}x the bare flow), the quadrature "
                  f"{(tot.fast_ms - tot.dense_only_ms) / n:.3g} ms; with the kernel for any resolution "
-                 f"(fast_generic: fast._run_batch, the sizes not compile-time constants) the fast mode takes "
-                 f"{tot.fast_generic_ms / n:.3g} ms, its quadrature {(tot.fast_generic_ms - tot.dense_only_ms) / n:.3g} ms "
-                 f"(the constant sizes: {100 * (1 - (tot.fast_ms - tot.dense_only_ms) / (tot.fast_generic_ms - tot.dense_only_ms)):.0f} % "
+                 f"(fast_generic: fast._run_batch, numba's code, the sizes not compile-time constants) the fast mode "
+                 f"takes {tot.fast_generic_ms / n:.3g} ms, its quadrature {(tot.fast_generic_ms - tot.dense_only_ms) / n:.3g} ms "
+                 f"(numba's kernel for the constant sizes, fast_numba: "
+                 f"{100 * (1 - (tot.fast_numba_ms - tot.dense_only_ms) / (tot.fast_generic_ms - tot.dense_only_ms)):.0f} % "
                  f"less quadrature time)\n")
     lines.append(f"\nall {n} points: mean ms/point  scipy {tot.scipy_ms / n:.4g}, paper {tot.paper_ms / n:.4g}, "
                  f"fast {tot.fast_ms / n:.4g}, heyoka floor {tot.floor_heyoka_ms / n:.4g}, dop853 floor "

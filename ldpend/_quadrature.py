@@ -586,8 +586,8 @@ def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
-    """:func:`_careful_sized` (see there), all of it."""
-    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, False, 0)
+    """:func:`_careful_sized` (see there), all of it, in numba's code."""
+    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, _start, _segment_now, 0)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -595,21 +595,69 @@ def careful_given(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, rule_f):
     """:func:`_careful_sized` with its first two stages already done: ``ws``' ``coefs[:nc]`` and the
     margins' rows of ``work`` (``work[1 + 2c]``, ``work[2 + 2c]``: P and P' at the scan points of
     the margins) hold what it would compute (:func:`ldpend._simd.careful_start`, the same values
-    bit for bit, four components at a time in SIMD registers).  ``rule_f``: 0, or the address of
-    :func:`ldpend._simd.jacobi_pieces`' function for these rules (``tx``, ``tw``, ``p``), which
-    then integrates the pieces four at a time (:func:`_fold_pieces`)."""
-    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, True, rule_f)
+    bit for bit, four components at a time in SIMD registers).  ``rule_f``: the address of
+    :func:`ldpend._simd.jacobi_pieces`' function for these rules (``tx``, ``tw``, ``p``; not 0),
+    which integrates the pieces four at a time (:func:`_fold_pieces`)."""
+    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, _start_given, _segment_recorded, rule_f)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def careful_either(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_f):
-    """:func:`careful_given` if ``given``, else :func:`careful_sized` (``rule_f`` ignored): for a
-    caller that takes either at run time with one inlined copy of the quadrature."""
-    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_f if given else 0)
+def _start(minv_t, datas, nc, coefs, work, nd, nm):
+    """:func:`_careful_sized`'s first stages: the monomial coefficients ``coefs[c] = datas[c] @
+    minv_t`` and P, P' at the ``2 nm`` margin points ``work[0, :2 nm]`` (rows ``1 + 2c``, ``2 + 2c``),
+    by Horner passes over all of them at once (the operations of horner and horner_d in the same
+    order, so the values are the same bits)."""
+    for c in range(nc):
+        for k in range(nd):
+            coefs[c, k] = 0.0
+        for m in range(nd):
+            dm = datas[c, m]
+            for k in range(nd):
+                coefs[c, k] = fma(minv_t[m, k], dm, coefs[c, k])
+    for c in range(nc):
+        rp = 1 + 2 * c
+        rd = 2 + 2 * c
+        for q in range(2 * nm):
+            work[rp, q] = coefs[c, nd - 1]
+            work[rd, q] = (nd - 1) * coefs[c, nd - 1]
+        for k in range(nd - 2, -1, -1):
+            cc = coefs[c, k]
+            for q in range(2 * nm):
+                work[rp, q] = fma(work[rp, q], work[0, q], cc)
+        for k in range(nd - 2, 0, -1):
+            cc = k * coefs[c, k]
+            for q in range(2 * nm):
+                work[rd, q] = fma(work[rd, q], work[0, q], cc)
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_f):
+def _start_given(minv_t, datas, nc, coefs, work, nd, nm):
+    """:func:`_start` for :func:`careful_given`: nothing, its results are given."""
+    return
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _segment_now(coefs, c, a, b, ra, rb, dl, dr, tx, tw, p, rule_work, nd, nq, pieces, mark, values, sums, out, rule_f,
+                 npc, total):
+    """:func:`_careful_sized`'s segment [a, b] of interpolant ``c`` integrated now (:func:`_segment`),
+    added to ``total``; returns ``(npc, total)`` (``npc``, the record: unchanged, 0)."""
+    return npc, total + _segment(coefs[c], tx, tw, a, b, ra, rb, dl, dr, p, rule_work, nd, nq)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _segment_recorded(coefs, c, a, b, ra, rb, dl, dr, tx, tw, p, rule_work, nd, nq, pieces, mark, values, sums, out,
+                      rule_f, npc, total):
+    """:func:`_careful_sized`'s segment [a, b] of interpolant ``c`` recorded (:func:`_segment_pieces`),
+    the record integrated and folded in first (:func:`_fold_pieces`, by ``rule_f``) if it could
+    overflow; returns ``(npc, total)`` (``total`` unchanged, 0)."""
+    if npc > pieces.shape[1] - _SEGMENT_PIECES:
+        _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
+        npc = 0
+    return _segment_pieces(c, a, b, ra, rb, dl, dr, pieces, mark, npc), total
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, segment_f, rule_f):
     """Integrals over [-1, 1] of |P_c|^p for ``c < nc``, P_c the interpolant with monomial
     coefficients ``datas[c] @ minv_t``; the results go to ``ws[-1][:nc]`` (``ws``: :func:`workspace`).
 
@@ -634,41 +682,27 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_
     known trip counts, which LLVM unrolls and vectorizes), the quadrature of the fast mode took
     13 % less time in issue 3, session 11 (``ldpend.fast._panels_6_8``; the ``fast_generic`` column of
     ``benchmarks/fast_ld.py --part cost``).
+
+    ``start_f``: :func:`_start` (the coefficients and the margins' values) or :func:`_start_given`
+    (they are given, :func:`careful_given`); ``segment_f``: :func:`_segment_now` (each segment
+    integrated as it comes) or :func:`_segment_recorded` (the pieces recorded and integrated by
+    ``rule_f``, :func:`_fold_pieces`).  Functions passed at compile time, so that each inlined copy
+    holds one path (with branches on flags, the fast mode's kernel held both and took 226 s to
+    compile instead of 63 in issue 3, session 19).
     """
     coefs, work, ev, items, n_items, fw, iw, rule_work, scan, flagged, pieces, mark, values, sums, out = ws
     sx = scan[0]
     sf = scan[1]
     sd = scan[2]
     hermite = nd == 2 * n
-    for c in range(0 if given else nc):
-        for k in range(nd):
-            coefs[c, k] = 0.0
-        for m in range(nd):
-            dm = datas[c, m]
-            for k in range(nd):
-                coefs[c, k] = fma(minv_t[m, k], dm, coefs[c, k])
     n_pts = n + 2 + 2 * N_MARGIN
-    # P and P' at the 2 (N_MARGIN + 1) margin points (row 0: x; rows 1 + 2c, 2 + 2c: P_c, P_c'),
-    # by Horner passes over all of them at once (the operations of horner and horner_d in the
-    # same order, so the values are the same bits); at the nodes they are the data (Hermite).
+    # P and P' at the 2 (N_MARGIN + 1) margin points (row 0: x; rows 1 + 2c, 2 + 2c: P_c, P_c',
+    # _start); at the nodes they are the data (Hermite).
     nm = N_MARGIN + 1
     for q in range(nm):
         work[0, q] = _scan_point(xn, q)
         work[0, nm + q] = _scan_point(xn, N_MARGIN + n + 1 + q)
-    for c in range(0 if given else nc):
-        rp = 1 + 2 * c
-        rd = 2 + 2 * c
-        for q in range(2 * nm):
-            work[rp, q] = coefs[c, nd - 1]
-            work[rd, q] = (nd - 1) * coefs[c, nd - 1]
-        for k in range(nd - 2, -1, -1):
-            cc = coefs[c, k]
-            for q in range(2 * nm):
-                work[rp, q] = fma(work[rp, q], work[0, q], cc)
-        for k in range(nd - 2, 0, -1):
-            cc = k * coefs[c, k]
-            for q in range(2 * nm):
-                work[rd, q] = fma(work[rd, q], work[0, q], cc)
+    start_f(minv_t, datas, nc, coefs, work, nd, nm)
     # The scan: each interval between scan points (split in two where _hidden_pair finds an
     # S-shape) gives at most one item, in order: a zero at its left end (a _KNOWN task), a
     # bracketed zero of P (a _ZERO task), or a minimum of |P| (a _DZERO task, listed as item
@@ -752,7 +786,7 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_
     if nt2 > nt:
         _refine(coefs, nd, fw, iw, nt, nt2)
     # Per interpolant: the events, sorted, then the pieces between -1, the events inside the
-    # panel, and 1 (with rule_f: recorded, then integrated together, _fold_pieces; before the
+    # panel, and 1 (_segment_recorded: recorded, then integrated together, _fold_pieces; before the
     # record could overflow, the pieces so far are integrated and folded in).
     npc = 0
     sums[0] = 0.0
@@ -784,24 +818,16 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, given, rule_
                 rb = _reach(ev, ne, b, True, False) == 0.0
                 dl = _reach(ev, ne, a, True, True)
                 dr = _reach(ev, ne, b, False, True)
-                if rule_f != 0:
-                    if npc > pieces.shape[1] - _SEGMENT_PIECES:
-                        _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
-                        npc = 0
-                    npc = _segment_pieces(c, a, b, ra, rb, dl, dr, pieces, mark, npc)
-                else:
-                    total += _segment(coefs[c], tx, tw, a, b, ra, rb, dl, dr, p, rule_work, nd, nq)
+                npc, total = segment_f(coefs, c, a, b, ra, rb, dl, dr, tx, tw, p, rule_work, nd, nq, pieces, mark,
+                                       values, sums, out, rule_f, npc, total)
             if b == 1.0:
                 break
             a = b
             q += 1
-        if rule_f != 0:
-            if npc > 0:
-                mark[npc - 1] = 2
-        else:
-            out[c] = total
-    if rule_f != 0:
-        _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
+        out[c] = total  # (recorded: 0 until _fold_pieces writes it)
+        if npc > 0:  # (recorded: the end of interpolant c)
+            mark[npc - 1] = 2
+    _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -29,7 +29,8 @@ general builder (a loop over groups of four, a body that emits IR);
 
 Only the default case is built: 6 nodes, and ``p = 1/2`` (the square root) for the rules.  For
 any other resolution or exponent, or if llvmlite cannot compile for this CPU, the functions
-return 0 and the kernel keeps numba's code.
+return 0.  The fast mode takes all three (its kernel :func:`ldpend.fast._run_batch_simd`) or none
+(numba's kernels, :func:`ldpend.fast._kernel_for`), so that each compiled kernel holds one path.
 """
 
 from __future__ import annotations

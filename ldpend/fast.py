@@ -37,7 +37,10 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    plain and Hermite rules (four lanes per register) and the careful quadrature's coefficients,
    margin values and Gauss--Jacobi pieces (four components or pieces per register) run as LLVM IR
    written for SIMD (:mod:`ldpend._simd`, issue 3's session 18), the same values bit for bit as
-   numba's code, which :func:`simd` switches back to.
+   numba's code, which :func:`simd` switches back to.  Each path is a kernel of its own
+   (:func:`_kernel_for`: :func:`_run_batch_simd`, :func:`_run_batch_6_8`, :func:`_run_batch`),
+   compiled on its first use: one kernel holding both took four times as long to compile
+   (issue 3, session 19).
 
 The mode's tolerance is ``tol = min(rtol, atol)``, a target for the LD's relative error.
 heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it)
@@ -164,11 +167,11 @@ def quadrature(panel_steps=None, n_nodes=None, n_jacobi=None):
 @contextlib.contextmanager
 def simd(enabled):
     """Temporarily turn the quadrature's SIMD functions (:mod:`ldpend._simd`) on or off (on by
-    default, where they exist: the panel rules and the careful quadrature's Gauss--Jacobi pieces for
-    6 nodes and ``p = 1/2``, the careful quadrature's first stages for 6 nodes).  Off, the kernel
-    computes the fields at the nodes, the plain and Hermite rules, and the careful quadrature's
-    coefficients and pieces one lane, component or piece at a time in numba, as it did until issue
-    3's session 18; the LDs are the same bit for bit either way
+    default, where they exist: 6 nodes, 8-node Jacobi rules and ``p = 1/2``; the kernel is then
+    :func:`_run_batch_simd`).  Off, the kernel (:func:`_run_batch_6_8`) computes the fields at the
+    nodes, the plain and Hermite rules, and the careful quadrature's coefficients and pieces one
+    lane, component or piece at a time in numba, as it did until issue 3's session 18; the LDs are
+    the same bit for bit either way
     (``tests/test_simd.py``), only the time differs (for the benchmark's comparison).
 
     >>> with simd(False):
@@ -377,9 +380,10 @@ _QROWS = 64
 @nb.njit(cache=True, error_model="numpy")
 def _panels(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam,
             ld, work, simd_f):
-    """:func:`_panels_sized` for any resolution (``n_nodes = xn.size``, ``n_jacobi = tx.shape[1]``)."""
+    """:func:`_panels_sized` for any resolution (``n_nodes = xn.size``, ``n_jacobi = tx.shape[1]``), in
+    numba's code (``simd_f`` not read)."""
     _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa,
-                  lam, ld, work, simd_f)
+                  lam, ld, work, simd_f, _rules_numba, _careful_numba)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -391,14 +395,105 @@ def _panels_6_8(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, t
     (``benchmarks/fast_ld.py --part cost``, its ``fast_generic`` column), bit for bit the same
     (issue 3, session 11;
     ``tests/test_heyoka_step.py`` checks the equality); its compilation is dearer (a first
-    fast-mode call compiles in 71 s instead of 53).  ``n_nodes`` and ``n_jacobi`` must be 6 and 8."""
+    fast-mode call compiles in 71 s instead of 53).  ``n_nodes`` and ``n_jacobi`` must be 6 and 8.  In
+    numba's code (``simd_f`` not read; :func:`_panels_simd` has the SIMD parts)."""
     _panels_sized(st, k0, k1, n_panels, halves, 6, 8, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, ld,
-                  work, simd_f)
+                  work, simd_f, _rules_numba, _careful_numba)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _panels_simd(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa,
+                 lam, ld, work, simd_f):
+    """:func:`_panels_6_8` with the SIMD parts of :mod:`ldpend._simd` (``simd_f``: all three addresses,
+    none 0, :func:`_simd_functions`): the same values bit for bit.  A function of its own, so that
+    each compiled kernel holds one path: one kernel with both (session 18, branches on the
+    addresses) took 226 s to compile on issue 3's session 19 machine, against 63 s for the SIMD
+    path alone."""
+    _panels_sized(st, k0, k1, n_panels, halves, 6, 8, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, ld,
+                  work, simd_f, _rules_simd, _careful_simd)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _rules_numba(st, k, k0, n_panels, halves, n_nodes, wn, hx, hw, p, alpha, beta, kappa, lam, fv, dfv, plain, kinds,
+                 hv, params, simd_f):
+    """Panel ``k`` of :func:`_panels_sized` in numba's code: the fields and derivatives at its nodes
+    (:func:`_node_fields`), and for each component of each lane with ``k < n_panels[j]`` its kind
+    (``kinds[i, j]``: 1 for the careful quadrature, 0 otherwise) and, for the others, the plain or
+    the Hermite rule's integral (``plain[i, j]``).  (``params``, ``simd_f``: not read.)"""
+    _node_fields(st, (k - k0) * n_nodes, n_nodes, alpha, beta, halves[k - k0], fv, dfv)
+    for j in range(fv.shape[2]):
+        if k >= n_panels[j]:
+            continue
+        for i in range(4):
+            lo = np.inf
+            hi = 0.0
+            pos = False
+            neg = False
+            for m in range(n_nodes):
+                a = fv[i, m, j]
+                if a > 0.0:
+                    pos = True
+                elif a < 0.0:
+                    neg = True
+                a = abs(a)
+                lo = min(lo, a)
+                hi = max(hi, a)
+            if (pos and neg) or lo < lam * hi:
+                kinds[i, j] = 1.0
+            elif lo < kappa * hi:
+                kinds[i, j] = 0.0
+                plain[i, j] = _hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, p, hv)
+            else:
+                kinds[i, j] = 0.0
+                sacc = 0.0
+                for m in range(n_nodes):
+                    sacc += wn[m] * _q.powp(fv[i, m, j], p)
+                plain[i, j] = sacc
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _rules_simd(st, k, k0, n_panels, halves, n_nodes, wn, hx, hw, p, alpha, beta, kappa, lam, fv, dfv, plain, kinds,
+                hv, params, simd_f):
+    """:func:`_rules_numba` by :func:`ldpend._simd.panel_rules`' function ``simd_f[0]``, all lanes at
+    once (``params``: its parameter block, set by :func:`_panels_sized`), the same values bit for
+    bit (the careful components' kinds nonzero, not 1)."""
+    lanes = fv.shape[2]
+    row = 6 * lanes * n_nodes  # elements per panel of st
+    _hs._call7(simd_f[0], st.ctypes.data + 8 * row * (k - k0), halves.ctypes.data + 8 * lanes * (k - k0),
+               plain.ctypes.data, kinds.ctypes.data, fv.ctypes.data, dfv.ctypes.data, params.ctypes.data)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _careful_numba(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, n_jacobi, datas_t, params_c, simd_f):
+    """The careful quadrature of ``datas[:nc]`` (:func:`ldpend._quadrature.careful_sized`), results in
+    ``ws[-1][:nc]``.  (``datas_t``, ``params_c``, ``simd_f``: not read.)  Not inlined, as
+    :func:`_careful_simd`; compiled for literal sizes where the caller passes them (:func:`_panels_6_8`)."""
+    _q.careful_sized(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _careful_simd(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, n_jacobi, datas_t, params_c, simd_f):
+    """:func:`_careful_numba` for 6 nodes and 8-node Jacobi rules (constants here; ``n_nodes``,
+    ``n_jacobi`` not read) with its first stages by :func:`ldpend._simd.careful_start`'s function
+    ``simd_f[1]`` (on ``datas`` transposed into ``datas_t``; ``params_c``: its parameter block) and
+    its pieces by :func:`ldpend._simd.jacobi_pieces`' ``simd_f[2]``
+    (:func:`ldpend._quadrature.careful_given`): the same values bit for bit.
+
+    Not inlined: inlined into :func:`_panels_simd`, numba's inlining pass took 2 minutes (issue 3,
+    session 19); a call per panel with careful components instead (:func:`_panels_sized` passes
+    ``nc`` as an int64, not the literal 0 it starts from, or numba compiles it twice)."""
+    for c in range(nc):
+        for m in range(12):
+            datas_t[m, c] = datas[c, m]
+    params_c[0] = nc
+    params_c[1] = datas_t.shape[1]
+    _hs._call4(simd_f[1], datas_t.ctypes.data, ws[0].ctypes.data, ws[1].ctypes.data, params_c.ctypes.data)
+    _q.careful_given(hinv, datas, nc, xn, tx, tw, p, ws, 6, 12, 8, simd_f[2])
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa,
-                  lam, ld, work, simd_f):
+                  lam, ld, work, simd_f, rules_f, careful_f):
     """Add to ``ld[j]`` the LD of panels ``k0 <= k < min(k1, n_panels[j])`` of column ``j`` (``work``:
     :func:`_panel_work`; ``n_nodes``, ``n_jacobi``: the sizes of ``xn`` and of the rules ``tx``).
 
@@ -413,12 +508,17 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
     over its components, so its result depends neither on the other columns nor on how its panels
     are split between calls.
 
-    ``simd_f``: three addresses, 0 where there is none (:func:`_simd_functions`): ``simd_f[0]``,
-    :func:`ldpend._simd.panel_rules`' function for these rules (``lanes`` a multiple of 4), which
-    then computes the fields at the nodes, the routing test and the plain and Hermite rules of four
-    lanes at a time in SIMD registers; ``simd_f[1]``, :func:`ldpend._simd.careful_start`'s, which
-    computes the careful quadrature's coefficients and margin values of four components at a time
-    (:func:`ldpend._quadrature.careful_given` does the rest, with ``simd_f[2]``,
+    ``rules_f``, ``careful_f``: how, functions passed at compile time (a function argument of this
+    inlined body is resolved where it is compiled, so each kernel holds one path; numba's dead
+    branch pruning does not see through an inlined function's constant arguments, and with flags
+    each kernel held both): :func:`_rules_numba` (inlined) and :func:`_careful_numba` (called),
+    numba's code (``simd_f`` not read), or :func:`_rules_simd` and :func:`_careful_simd`, with
+    ``simd_f`` three addresses (:func:`_simd_functions`, none 0):
+    ``simd_f[0]``, :func:`ldpend._simd.panel_rules`' function for these rules (``lanes`` a multiple
+    of 4), which computes the fields at the nodes, the routing test and the plain and Hermite rules
+    of four lanes at a time in SIMD registers; ``simd_f[1]``, :func:`ldpend._simd.careful_start`'s,
+    which computes the careful quadrature's coefficients and margin values of four components at a
+    time (:func:`ldpend._quadrature.careful_given` does the rest, with ``simd_f[2]``,
     :func:`ldpend._simd.jacobi_pieces`' function, integrating its pieces four at a time).  The same
     values bit for bit either way; the data copies, the rest of the careful quadrature and the sums
     stay here.
@@ -426,74 +526,29 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
     fv, dfv, datas, ws, plain, which, hv, kinds, params, datas_t, params_c = work
     lanes = ld.size
     results = ws[-1]
-    rules_f = simd_f[0]
-    start_f = simd_f[1]
-    if rules_f != 0:
-        params[0] = lanes
-        params[1] = alpha
-        params[2] = beta
-        params[3] = kappa
-        params[4] = lam
-    params_c[1] = datas_t.shape[1]
-    row = 6 * lanes * n_nodes  # elements per panel of st
+    params[0] = lanes  # the parameter block of _rules_simd
+    params[1] = alpha
+    params[2] = beta
+    params[3] = kappa
+    params[4] = lam
     for k in range(k0, k1):
-        g0 = (k - k0) * n_nodes
-        nc = 0
-        if rules_f != 0:
-            _hs._call7(rules_f, st.ctypes.data + 8 * row * (k - k0), halves.ctypes.data + 8 * lanes * (k - k0),
-                       plain.ctypes.data, kinds.ctypes.data, fv.ctypes.data, dfv.ctypes.data, params.ctypes.data)
-        else:
-            _node_fields(st, g0, n_nodes, alpha, beta, halves[k - k0], fv, dfv)
+        rules_f(st, k, k0, n_panels, halves, n_nodes, wn, hx, hw, p, alpha, beta, kappa, lam, fv, dfv, plain, kinds, hv,
+                params, simd_f)
+        nc = np.int64(0)  # (not the literal 0: careful_f, a call, would be compiled for it too)
         for j in range(lanes):
             if k >= n_panels[j]:
                 continue
             for i in range(4):
-                lo = np.inf
-                hi = 0.0
-                if rules_f != 0:  # the rule chosen and plain[i, j] set by rules_f
-                    careful = kinds[i, j] != 0.0
-                else:
-                    pos = False
-                    neg = False
-                    for m in range(n_nodes):
-                        a = fv[i, m, j]
-                        if a > 0.0:
-                            pos = True
-                        elif a < 0.0:
-                            neg = True
-                        a = abs(a)
-                        lo = min(lo, a)
-                        hi = max(hi, a)
-                    careful = (pos and neg) or lo < lam * hi
-                if careful:
+                if kinds[i, j] != 0.0:
                     for m in range(n_nodes):
                         datas[nc, m] = fv[i, m, j]
                         datas[nc, n_nodes + m] = dfv[i, m, j]
-                    if start_f != 0:
-                        for m in range(n_nodes):
-                            datas_t[m, nc] = fv[i, m, j]
-                            datas_t[n_nodes + m, nc] = dfv[i, m, j]
                     which[i, j] = nc
                     nc += 1
-                    continue
-                which[i, j] = -1
-                if rules_f != 0:
-                    continue
-                if lo < kappa * hi:
-                    plain[i, j] = _hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, p, hv)
                 else:
-                    sacc = 0.0
-                    for m in range(n_nodes):
-                        sacc += wn[m] * _q.powp(fv[i, m, j], p)
-                    plain[i, j] = sacc
+                    which[i, j] = -1
         if nc > 0:
-            if start_f != 0:
-                params_c[0] = nc
-                _hs._call4(start_f, datas_t.ctypes.data, ws[0].ctypes.data, ws[1].ctypes.data, params_c.ctypes.data)
-            # one call site, so that the careful quadrature is inlined into the kernel once (twice,
-            # the kernel took minutes more to compile)
-            _q.careful_either(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, 2 * n_nodes, n_jacobi, start_f != 0,
-                              simd_f[2])
+            careful_f(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, n_jacobi, datas_t, params_c, simd_f)
         for j in range(lanes):
             if k >= n_panels[j]:
                 continue
@@ -611,10 +666,24 @@ def _run_batch_6_8(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, 
                            n_active, scale_momenta, given_pilot, given_scales, simd_f)
 
 
-def _kernel_for(n_nodes, n_jacobi):
-    """The kernel for a resolution: :func:`_run_batch_6_8` for 6 nodes and 8-node Jacobi rules,
+@nb.njit(cache=True, nogil=True)
+def _run_batch_simd(step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps, max_steps, xn, wn, hinv,
+                    tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature, n_active, scale_momenta, given_pilot,
+                    given_scales, simd_f):
+    """:func:`_run_batch_with` the quadrature for 6 nodes and 8-node Jacobi rules with the SIMD parts
+    (:func:`_panels_simd`; ``simd_f``: all three addresses, none 0)."""
+    return _run_batch_with(_panels_simd, step_f, y0, pars, order, tau, t_pilot, panel_steps, quantum, split_steps,
+                           max_steps, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, with_quadrature,
+                           n_active, scale_momenta, given_pilot, given_scales, simd_f)
+
+
+def _kernel_for(n_nodes, n_jacobi, with_simd=False):
+    """The kernel for a resolution: for 6 nodes and 8-node Jacobi rules :func:`_run_batch_simd` if
+    ``with_simd`` (:func:`_simd_functions` found all three functions), else :func:`_run_batch_6_8`;
     :func:`_run_batch` otherwise (each compiled on its first use)."""
-    return _run_batch_6_8 if (n_nodes, n_jacobi) == (6, 8) else _run_batch
+    if (n_nodes, n_jacobi) == (6, 8):
+        return _run_batch_simd if with_simd else _run_batch_6_8
+    return _run_batch
 
 
 @nb.njit(cache=True, inline="always", nogil=True)
@@ -643,8 +712,8 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
     steps: numba counts references to every array an inlined helper takes, at every call; a
     stack-sampling profile in issue 3, session 10, put a third of the kernel's time there.  This
     body itself is inlined once into each kernel.)
-    ``panels_f``: :func:`_panels` or :func:`_panels_6_8` (the kernels :func:`_run_batch` and
-    :func:`_run_batch_6_8` pass it; a function passed to an inlined body is resolved at compile
+    ``panels_f``: :func:`_panels`, :func:`_panels_6_8` or :func:`_panels_simd` (the kernels
+    :func:`_run_batch`, :func:`_run_batch_6_8` and :func:`_run_batch_simd` pass it; a function passed to an inlined body is resolved at compile
     time, so both kernels are cached).
     ``simd_f``: the addresses of :mod:`ldpend._simd`'s functions (:func:`_simd_functions`; passed on
     to ``panels_f``: parts of the quadrature in SIMD registers, the same LDs bit for bit).
@@ -882,16 +951,21 @@ def _rules(tol, p):
 
 def _simd_functions(rules, p, lanes):
     """The addresses ``[panel rules, careful start, Jacobi pieces]`` of :mod:`ldpend._simd`'s
-    functions for these ``rules`` (:func:`_rules`) and ``p``, as the kernel takes them (``simd_f``,
-    :func:`_panels_sized`); 0 for one that does not exist for them, all 0 under ``simd(False)`` or if
-    ``lanes`` is not a multiple of 4 (the pieces' only with the careful start: they are integrated
-    in :func:`ldpend._quadrature.careful_given`)."""
+    functions for these ``rules`` (:func:`_rules`) and ``p``, as the SIMD kernel takes them
+    (``simd_f``, :func:`_run_batch_simd`): all three, or all 0 where one of them does not exist for
+    them (another resolution than 6 nodes and 8-node Jacobi rules, p other than 1/2, no llvmlite
+    for this CPU), under ``simd(False)`` or if ``lanes`` is not a multiple of 4; the kernel is then
+    numba's (:func:`_kernel_for`).  (Until issue 3's session 19 a kernel took the careful start
+    alone for other p: one kernel held both paths.)"""
     xn, wn, hinv, tx, tw, hx, hw, _ = rules
     out = np.zeros(3, dtype=np.int64)
-    if _simd_switch["enabled"] and lanes % 4 == 0:
-        out[0] = _simd.panel_rules(wn, hx, hw, p)
-        out[1] = _simd.careful_start(hinv, xn)
-        out[2] = _simd.jacobi_pieces(tx, tw, p, hinv.shape[0]) if out[1] != 0 else 0
+    if not (_simd_switch["enabled"] and lanes % 4 == 0):
+        return out
+    for i, build in enumerate((lambda: _simd.panel_rules(wn, hx, hw, p), lambda: _simd.careful_start(hinv, xn),
+                               lambda: _simd.jacobi_pieces(tx, tw, p, hinv.shape[0]))):
+        out[i] = build()
+        if out[i] == 0:
+            return np.zeros(3, dtype=np.int64)
     return out
 
 
@@ -910,8 +984,11 @@ def _kernel_run(step_f, order, y0, pars, pend, tau, p, max_steps, rules, with_qu
     lanes = y0.shape[1]
     if given is None:
         given = (np.full(lanes, -1, dtype=np.int64), np.ones(lanes))
-    kernel = kernel or _kernel_for(xn.size, tx.shape[1])
     simd_f = _simd_functions(rules, p, lanes)
+    kernel = kernel or _kernel_for(xn.size, tx.shape[1], simd_f[0] != 0)
+    if kernel is _run_batch_simd and not np.all(simd_f != 0):
+        raise ValueError("the SIMD kernel needs ldpend._simd's three functions for these rules "
+                         "(6 nodes, 8-node Jacobi rules, p = 1/2, lanes a multiple of 4, fast.simd(True))")
     return kernel(step_f, y0, pars, order, float(tau), min(tau, PILOT_TIME), panel_steps, PANEL_QUANTUM,
                   SPLIT * panel_steps, max_steps, xn, wn, hinv, tx, tw, hx, hw, p, pend.alpha, pend.beta, KAPPA,
                   KAPPA_HERMITE, with_quadrature, n_active, _scaling["enabled"], np.asarray(given[0], dtype=np.int64),

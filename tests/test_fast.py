@@ -14,6 +14,8 @@ from ldpend import _quadrature as Q
 from ldpend import fast
 from ldpend.model import rhs_kernel
 
+from cubics import careful_cubics
+
 # Converged LDs (tau = 700, p = 1/2) of two regular orbits: the fast mode at tol 1e-15 (Taylor order
 # 19 until issue 3's session 11, 20 since: within 7e-12 of these values; with session 13's
 # momentum scaling within 4e-11, the digits stored; with session 14's plain/careful switch,
@@ -248,14 +250,7 @@ def test_careful_batch_equals_one_at_a_time(seed, nc, p):
     its margins, near-tangencies, and none."""
     rng = np.random.default_rng(seed)
     xn, wn, vinv_t, hinv_t, tx, tw = Q.rules(6, 8, p)
-    datas = np.empty((nc, 12))
-    for c in range(nc):
-        r1 = rng.uniform(-2.5, 2.5)
-        r2 = r1 + rng.choice([rng.uniform(1e-6, 1e-3), rng.uniform(0.01, 3.0)])
-        shift = rng.choice([0.0, rng.uniform(-0.05, 0.05)])  # lifts the pair off the axis: a near-zero minimum
-        scale = rng.uniform(0.1, 10.0)
-        datas[c, :6] = scale * ((xn - r1) * (xn - r2) + shift) * (2.5 - xn)
-        datas[c, 6:] = scale * ((2.0 * xn - r1 - r2) * (2.5 - xn) - ((xn - r1) * (xn - r2) + shift))
+    datas = careful_cubics(rng, xn, nc)
     ws = Q.workspace(16, 12, 6, 8)
     Q.careful_batch(hinv_t, datas, nc, xn, tx, tw, p, ws)
     alone = [Q.careful(hinv_t, datas[c].copy(), xn, tx, tw, p) for c in range(nc)]

@@ -103,19 +103,28 @@ def test_the_momentum_scale_is_the_power_of_two_below_the_peak():
 def test_the_kernel_for_constant_sizes_is_the_general_one(sigma, energy, seed):
     """The kernel compiled for 6 nodes and 8-node Jacobi rules as constants (the default
     resolution) against the one for any resolution: the same LDs, final states and steps, bit for
-    bit (the quadrature's careful panels included: tau = 300 crosses thousands of zeros).  The
-    first with the SIMD panel rules (:mod:`ldpend._simd`), the second without: numba's code
-    throughout."""
-    assert fast.resolution(1e-8)[1:] == (6, 8) and fast._kernel_for(6, 8) is fast._run_batch_6_8
-    assert fast._kernel_for(8, 8) is fast._run_batch
+    bit (the quadrature's careful panels included: tau = 300 crosses thousands of zeros); and the
+    default kernel, the first with the SIMD parts (:mod:`ldpend._simd`), against both."""
+    assert fast.resolution(1e-8)[1:] == (6, 8)
+    assert fast._kernel_for(6, 8, True) is fast._run_batch_simd
+    assert fast._kernel_for(6, 8) is fast._run_batch_6_8 and fast._kernel_for(8, 8, True) is fast._run_batch
     pend = L.DoublePendulum(1.0, sigma)
     y0 = _batch_state(pend, energy, seed)
-    a = _kernel(pend, y0, 300.0, kernel=fast._run_batch_6_8)
-    with fast.simd(False):
-        b = _kernel(pend, y0, 300.0, kernel=fast._run_batch)
+    a = _kernel(pend, y0, 300.0)
+    b = _kernel(pend, y0, 300.0, kernel=fast._run_batch_6_8)
+    c = _kernel(pend, y0, 300.0, kernel=fast._run_batch)
     assert np.all(a[0] > 0)
-    for x, y in zip(a, b):
+    for x, y, z in zip(a, b, c):
+        np.testing.assert_array_equal(y, z)
         np.testing.assert_array_equal(x, y)
+
+
+def test_the_simd_kernel_needs_its_functions():
+    """The SIMD kernel asked for where ldpend._simd has no functions: a clear error, not a call to
+    address 0."""
+    pend = L.DoublePendulum(1.0, 1.0)
+    with fast.simd(False), pytest.raises(ValueError, match="SIMD kernel"):
+        _kernel(pend, _batch_state(pend, 20.0, 1), 1.0, kernel=fast._run_batch_simd)
 
 
 def test_fast_mode_is_the_same_with_either_loop(monkeypatch):

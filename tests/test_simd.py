@@ -11,6 +11,8 @@ import ldpend as L
 from ldpend import _quadrature as Q
 from ldpend import _simd, fast
 
+from cubics import careful_cubics
+
 
 def _rules():
     """The fast mode's rules at its default tolerance (6 nodes) and p = 1/2."""
@@ -120,18 +122,12 @@ def test_only_the_default_rules_are_built():
 def test_careful_start_is_the_careful_quadratures(seed, nc, p):
     """``_simd.careful_start``'s coefficients and margin values of P and P' equal those that
     ``_quadrature.careful_sized`` computes for itself, bit for bit, and ``careful_given`` on them
-    gives its integrals (cubics with zeros inside the panel, in its margins, near-tangencies, and
-    none, as in tests/test_fast.py; every batch size up to a workspace's 16)."""
+    gives its integrals with ``_simd.jacobi_pieces`` (cubics with zeros inside the panel, in its
+    margins, near-tangencies, and none, as in tests/test_fast.py; every batch size up to a
+    workspace's 16)."""
     rng = np.random.default_rng(seed)
     xn, wn, vinv_t, hinv_t, tx, tw = Q.rules(6, 8, p)
-    datas = np.empty((nc, 12))
-    for c in range(nc):
-        r1 = rng.uniform(-2.5, 2.5)
-        r2 = r1 + rng.choice([rng.uniform(1e-6, 1e-3), rng.uniform(0.01, 3.0)])
-        shift = rng.choice([0.0, rng.uniform(-0.05, 0.05)])
-        scale = rng.uniform(0.1, 10.0)
-        datas[c, :6] = scale * ((xn - r1) * (xn - r2) + shift) * (2.5 - xn)
-        datas[c, 6:] = scale * ((2.0 * xn - r1 - r2) * (2.5 - xn) - ((xn - r1) * (xn - r2) + shift))
+    datas = careful_cubics(rng, xn, nc)
     datas[:, :] += rng.normal(0.0, 1e-3, datas.shape) * rng.integers(0, 2, (nc, 1))  # degree 11 at times
     ws = Q.workspace(16, 12, 6, 8)
     Q.careful_sized(hinv_t, datas, nc, xn, tx, tw, p, ws, 6, 12, 8)
@@ -145,10 +141,9 @@ def test_careful_start_is_the_careful_quadratures(seed, nc, p):
                                                           ws2[1].ctypes.data, params.ctypes.data)
     np.testing.assert_array_equal(ws2[0][:nc], ws[0][:nc])
     np.testing.assert_array_equal(ws2[1][1:1 + 2 * nc], ws[1][1:1 + 2 * nc])
-    Q.careful_given(hinv_t, datas, nc, xn, tx, tw, p, ws2, 6, 12, 8, 0)
-    np.testing.assert_array_equal(ws2[-1][:nc], ws[-1][:nc])
-    # and with the pieces integrated by _simd.jacobi_pieces (p = 1/2 only), in one call or cut into
-    # several (a record of 7 columns more than a segment can need: folded every few pieces)
+    # careful_given on them, with the pieces integrated by _simd.jacobi_pieces (p = 1/2 only, as the
+    # kernel takes them), in one call or cut into several (a record of 7 columns more than a segment
+    # can need: folded every few pieces)
     rule_f = _simd.jacobi_pieces(tx, tw, p, 12)
     assert (rule_f != 0) == (p == 0.5)
     if rule_f:
