@@ -878,33 +878,11 @@ def part_classification(n_class):
     write("classification", lines)
 
 
-@numba.njit(error_model="numpy", inline="always")
-def _rule_of(fv, i, j, n_nodes, kappa, lam):
-    """The rule the kernel ``fast._panels_sized`` gives component ``i`` of lane ``j`` (``fv``: the field
-    at the nodes, ``fast._node_fields``): 0 the plain rule, 1 the Hermite rule, 2 the careful
-    quadrature (a sign change among the nodes, or min|f| < ``lam`` max|f|; the Hermite rule if
-    min|f| < ``kappa`` max|f|).  The kernel's test written again (the kernel keeps it inline): it
-    must change with the kernel's."""
-    lo = np.inf
-    hi = 0.0
-    pos = False
-    neg = False
-    for m in range(n_nodes):
-        a = fv[i, m, j]
-        pos = pos or a > 0.0
-        neg = neg or a < 0.0
-        lo = min(lo, abs(a))
-        hi = max(hi, abs(a))
-    if (pos and neg) or lo < lam * hi:
-        return 2
-    return 1 if lo < kappa * hi else 0
-
-
 @numba.njit(error_model="numpy")
 def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa, lam):
     """The field's components on each panel of one trajectory (``st``: the states at the nodes,
     (n_panels * n_nodes, 6, 1)), as the kernel's ``fast._panels_sized`` sorts them (its test:
-    :func:`_rule_of`): the number that take the plain rule; the
+    ``fast._rule_kind``): the number that take the plain rule; the
     node values and derivatives d/dx of those that take the Hermite rule (``fast._hermite_rule``),
     as arrays (1, n_nodes, count) in that function's layout; the Hermite data (values, then
     derivatives) of the others, for the careful quadrature, with a flag for a sign change among
@@ -932,7 +910,7 @@ def _panel_components(st, n_panels, n_nodes, alpha, beta, half, kappa, lam):
                 last[i] = a if a != 0.0 else last[i]
                 pos = pos or a > 0.0
                 neg = neg or a < 0.0
-            kind = _rule_of(fv, i, 0, n_nodes, kappa, lam)
+            kind = fast._rule_kind(fv, i, 0, n_nodes, kappa, lam)
             if kind == 2:
                 for m in range(n_nodes):
                     datas[nc, m] = fv[i, m, 0]
@@ -1315,7 +1293,7 @@ def _lane_values(st, n_panels, half, n_nodes, alpha, beta, kappa, lam, wn, hx, h
     """Per panel and lane of a batch (``st``: node states, (n_panels * n_nodes, 6, lanes)), the sum over
     the components that do not take the careful quadrature of half the panel width times their
     integral, as the kernel ``fast._panels_sized`` computes them (``fast._node_fields``, its routing
-    test as :func:`_rule_of` writes it again, the plain rule, ``fast._hermite_rule``; a careful
+    test ``fast._rule_kind``, the plain rule, ``fast._hermite_rule``; a careful
     component adds ``half * 0``), to ``out[k, j]``: the reference of :func:`_simd_lane_values`."""
     lanes = st.shape[2]
     fv = np.empty((4, n_nodes, lanes))
@@ -1327,7 +1305,7 @@ def _lane_values(st, n_panels, half, n_nodes, alpha, beta, kappa, lam, wn, hx, h
         for j in range(lanes):
             a_j = 0.0
             for i in range(4):
-                kind = _rule_of(fv, i, j, n_nodes, kappa, lam)
+                kind = fast._rule_kind(fv, i, j, n_nodes, kappa, lam)
                 if kind == 2:
                     value = 0.0
                 elif kind == 1:

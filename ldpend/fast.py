@@ -425,30 +425,39 @@ def _rules_numba(st, k, k0, n_panels, halves, n_nodes, wn, hx, hw, p, alpha, bet
         if k >= n_panels[j]:
             continue
         for i in range(4):
-            lo = np.inf
-            hi = 0.0
-            pos = False
-            neg = False
-            for m in range(n_nodes):
-                a = fv[i, m, j]
-                if a > 0.0:
-                    pos = True
-                elif a < 0.0:
-                    neg = True
-                a = abs(a)
-                lo = min(lo, a)
-                hi = max(hi, a)
-            if (pos and neg) or lo < lam * hi:
-                kinds[i, j] = 1.0
-            elif lo < kappa * hi:
-                kinds[i, j] = 0.0
+            rule = _rule_kind(fv, i, j, n_nodes, kappa, lam)
+            kinds[i, j] = 1.0 if rule == 2 else 0.0
+            if rule == 1:
                 plain[i, j] = _hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, p, hv)
-            else:
-                kinds[i, j] = 0.0
+            elif rule == 0:
                 sacc = 0.0
                 for m in range(n_nodes):
                     sacc += wn[m] * _q.powp(fv[i, m, j], p)
                 plain[i, j] = sacc
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _rule_kind(fv, i, j, n_nodes, kappa, lam):
+    """The rule of component ``i`` of lane ``j`` on a panel (``fv``: the field at its nodes,
+    :func:`_node_fields`): 2 the careful quadrature (a sign change among the nodes, or min|f| <
+    ``lam`` max|f|), else 1 the Hermite rule if min|f| < ``kappa`` max|f|, else 0 the plain rule
+    (:func:`_rules_numba`; ``ldpend._simd.panel_rules`` makes the same choice)."""
+    lo = np.inf
+    hi = 0.0
+    pos = False
+    neg = False
+    for m in range(n_nodes):
+        a = fv[i, m, j]
+        if a > 0.0:
+            pos = True
+        elif a < 0.0:
+            neg = True
+        a = abs(a)
+        lo = min(lo, a)
+        hi = max(hi, a)
+    if (pos and neg) or lo < lam * hi:
+        return 2
+    return 1 if lo < kappa * hi else 0
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
