@@ -954,20 +954,15 @@ def _careful_all(minv_t, datas, xn, tx, tw, p, ws, chunk, items, values, simd_f,
     constant sizes at 6 nodes and 8-node Jacobi rules, as the kernel ``fast._panels_6_8``); each
     interpolant's item count (the workspace's ``n_items``: the zeros and minima of |P| its scan
     found) goes to ``items``, its integral to ``values``.  With ``simd_f`` = the kernel's
-    ``fast._simd_functions(...)[1:]`` (not 0), as the kernel does it since session 18: the first
-    stages by ``ldpend._simd.careful_start`` (the data transposed into ``datas_t``, (12, chunk)),
-    the rest by ``careful_given`` with the pieces by ``ldpend._simd.jacobi_pieces``."""
+    ``fast._simd_functions(...)`` (not 0), as the SIMD kernel does it: ``fast._careful_simd`` (the
+    first stages by ``ldpend._simd.careful_start`` on the data transposed into ``datas_t``, (12,
+    chunk), the rest by ``careful_given`` with the pieces by ``ldpend._simd.jacobi_pieces``)."""
     constant = xn.size == 6 and datas.shape[1] == 12 and tx.shape[1] == 8
-    params = np.array([0.0, datas_t.shape[1]])
+    params = np.zeros(2)
     for c0 in range(0, datas.shape[0], chunk):
         nc = min(chunk, datas.shape[0] - c0)
-        if simd_f[0] != 0:
-            for c in range(nc):
-                for m in range(12):
-                    datas_t[m, c] = datas[c0 + c, m]
-            params[0] = nc
-            _hs._call4(simd_f[0], datas_t.ctypes.data, ws[0].ctypes.data, ws[1].ctypes.data, params.ctypes.data)
-            fast._q.careful_given(minv_t, datas[c0:c0 + nc], nc, xn, tx, tw, p, ws, 6, 12, 8, simd_f[1])
+        if simd_f[1] != 0:
+            fast._careful_simd(minv_t, datas[c0:c0 + nc], nc, xn, tx, tw, p, ws, 6, 8, datas_t, params, simd_f)
         elif constant:
             fast._q.careful_sized(minv_t, datas[c0:c0 + nc], nc, xn, tx, tw, p, ws, 6, 12, 8)
         else:
@@ -1361,8 +1356,8 @@ def part_budget():
     hv = np.empty(2 * n_nodes)
     chunk = 4 * fast.BATCH  # the kernel's careful batches: the components of one panel of every lane
     ws = Q.workspace(chunk, 2 * n_nodes, n_nodes, n_jacobi)
-    no_simd = np.zeros(2, dtype=np.int64)
-    with_simd = fast._simd_functions(fast._rules(rtol, 0.5), 0.5, fast.BATCH)[1:]
+    no_simd = np.zeros(3, dtype=np.int64)
+    with_simd = fast._simd_functions(fast._rules(rtol, 0.5), 0.5, fast.BATCH)
     assert np.all(with_simd != 0)
     datas_t = np.zeros((2 * n_nodes, chunk))
     datas, values, signs, items, hfs, hds, samples, lane_batches = [], [], [], [], [], [], [], []

@@ -687,8 +687,9 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
     (they are given, :func:`careful_given`); ``segment_f``: :func:`_segment_now` (each segment
     integrated as it comes) or :func:`_segment_recorded` (the pieces recorded and integrated by
     ``rule_f``, :func:`_fold_pieces`).  Functions passed at compile time, so that each inlined copy
-    holds one path (with branches on flags, the fast mode's kernel held both and took 226 s to
-    compile instead of 63 in issue 3, session 19).
+    holds one path (with branches on flags, the fast mode's kernel held both: a first fast-mode
+    call compiled for 197 s in issue 3's session 18, 67 s since session 19,
+    ``benchmarks/first_use.py``).
     """
     coefs, work, ev, items, n_items, fw, iw, rule_work, scan, flagged, pieces, mark, values, sums, out = ws
     sx = scan[0]
@@ -792,7 +793,6 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
     sums[0] = 0.0
     sums[1] = 0.0
     for c in range(nc):
-        out[c] = 0.0
         ne = 0
         for s in range(n_items[c]):
             it = items[c, s]

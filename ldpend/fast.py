@@ -39,8 +39,8 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    written for SIMD (:mod:`ldpend._simd`, issue 3's session 18), the same values bit for bit as
    numba's code, which :func:`simd` switches back to.  Each path is a kernel of its own
    (:func:`_kernel_for`: :func:`_run_batch_simd`, :func:`_run_batch_6_8`, :func:`_run_batch`),
-   compiled on its first use: one kernel holding both took four times as long to compile
-   (issue 3, session 19).
+   compiled on its first use: with one kernel holding both, a first fast-mode call compiled for
+   197 s instead of 67 (``benchmarks/first_use.py``, issue 3, sessions 18 and 19).
 
 The mode's tolerance is ``tol = min(rtol, atol)``, a target for the LD's relative error.
 heyoka's tolerance is a single number (absolute below a state norm of 1, relative above it)
@@ -406,9 +406,9 @@ def _panels_simd(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, 
                  lam, ld, work, simd_f):
     """:func:`_panels_6_8` with the SIMD parts of :mod:`ldpend._simd` (``simd_f``: all three addresses,
     none 0, :func:`_simd_functions`): the same values bit for bit.  A function of its own, so that
-    each compiled kernel holds one path: one kernel with both (session 18, branches on the
-    addresses) took 226 s to compile on issue 3's session 19 machine, against 63 s for the SIMD
-    path alone."""
+    each compiled kernel holds one path: with one kernel holding both (session 18, branches on the
+    addresses) a first fast-mode call compiled for 197 s, with this one 67 s
+    (``benchmarks/first_use.py`` on issue 3's session 18 and 19 machine)."""
     _panels_sized(st, k0, k1, n_panels, halves, 6, 8, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta, kappa, lam, ld,
                   work, simd_f, _rules_simd, _careful_simd)
 
@@ -488,8 +488,9 @@ def _careful_simd(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, n_jacobi, datas_t
     its pieces by :func:`ldpend._simd.jacobi_pieces`' ``simd_f[2]``
     (:func:`ldpend._quadrature.careful_given`): the same values bit for bit.
 
-    Not inlined: inlined into :func:`_panels_simd`, numba's inlining pass took 2 minutes (issue 3,
-    session 19); a call per panel with careful components instead (:func:`_panels_sized` passes
+    Not inlined: inlined into :func:`_panels_simd`, the first fast-mode call compiled for 142 s
+    instead of 64, most of it numba's inlining pass (issue 3, session 19, numba's pipeline timings,
+    a one-off measurement); a call per panel with careful components instead (:func:`_panels_sized` passes
     ``nc`` as an int64, not the literal 0 it starts from, or numba compiles it twice)."""
     for c in range(nc):
         for m in range(12):
