@@ -70,7 +70,8 @@ GROUPS = [
 
 
 def child(rounds, out):
-    """Compile, then time ``rounds`` runs of the cost part's points; write the window and symbols."""
+    """Compile, then time ``rounds`` runs of the cost part's points, each followed by the floor; write the windows,
+    the symbols and the executable mappings to ``out``."""
     import numba
 
     sys.path.insert(0, str(HERE))
