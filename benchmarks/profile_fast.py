@@ -154,16 +154,17 @@ def _demangle(name):
     return ".".join(parts) or name[:40]
 
 
-def attribute(perf_data, info, window):
-    """Samples per symbol (or shared object) inside the timed windows of ``window`` ("fast" or "floor")."""
-    spans = sorted(tuple(w) for w in info["windows"][window])
+def attribute(perf_data, info):
+    """Samples per symbol (or shared object) in each kind of timed window: ``{"fast": Counter, "floor": Counter}``
+    (one pass over ``perf script``)."""
+    spans = sorted((a, b, kind) for kind, windows in info["windows"].items() for a, b in windows)
     symbols = sorted((a, n) for a, n in info["symbols"])
     starts = [a for a, _ in symbols]
     maps = info["maps"]
     map_starts = [lo for lo, _ in maps]
     script = subprocess.run(["perf", "script", "-i", perf_data, "-F", "time,ip,dso"], capture_output=True,
                             text=True, check=True).stdout
-    counts = collections.Counter()
+    counts = {kind: collections.Counter() for kind in info["windows"]}
     for line in script.splitlines():
         parts = line.split()
         if len(parts) < 3:
@@ -176,17 +177,18 @@ def attribute(perf_data, info, window):
         k = bisect.bisect_right(spans, (t, float("inf"))) - 1
         if k < 0 or t > spans[k][1]:
             continue
+        kind = counts[spans[k][2]]
         dso = line[line.rfind("(") + 1:line.rfind(")")]
         i = bisect.bisect_right(starts, ip) - 1
         m = bisect.bisect_right(map_starts, ip) - 1
         in_map = m >= 0 and ip < maps[m][1] and i >= 0 and starts[i] >= maps[m][0]
         if in_map and ip - starts[i] < SPAN:
-            counts[symbols[i][1]] += 1
+            kind[symbols[i][1]] += 1
         elif "perf-" in dso or "JIT" in dso or dso == "[unknown]":
-            counts["unattributed JIT code"] += 1
+            kind["unattributed JIT code"] += 1
         else:
             base = os.path.basename(dso)
-            counts["libsleef" if base.startswith("libsleef") else base] += 1
+            kind["libsleef" if base.startswith("libsleef") else base] += 1
     return counts
 
 
@@ -246,7 +248,8 @@ def main():
                        check=True)
         with open(info_file) as fh:
             info = json.load(fh)
-        text = table(attribute(data, info, "fast"), attribute(data, info, "floor"), info)
+        counts = attribute(data, info)
+        text = table(counts["fast"], counts["floor"], info)
     print(text, end="")
     if args.write:
         (RESULTS / "fast_ld_profile.txt").write_text(text)
