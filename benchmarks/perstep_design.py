@@ -1,6 +1,7 @@
 """A design study for issue 3: what the LD would cost if it were integrated on each Taylor step's own polynomial.
 
     python benchmarks/perstep_design.py [--rounds 9] [--write]
+    python benchmarks/perstep_design.py --aligned [--rounds 9] [--write]
 
 The fast mode (``ldpend.fast``) cuts the time axis into panels of fixed width (a few mean Taylor
 steps, shared by a point and its neighbours), finds for every Gauss--Legendre node of a panel the
@@ -38,11 +39,18 @@ one thread, the floor's momentum scales), without changing the fast mode:
    polynomial (exact to the step's order), which a quadrature could use instead of interpolating.
 4. **The budget**: the floor per lane-step in nanoseconds, and what fast/floor <= 1.5 leaves per
    component that needs more than the plain rule, after the sampling of part 1.
+5. (``--aligned``, its own results file) **The fast mode's own rules on panels of k steps of the
+   batch** (:func:`run_aligned`: the node states on each lane's own steps, then ``fast._panels_simd``,
+   the fast mode's fields, routing, plain and Hermite rules and careful quadrature): LD and D, R, C,
+   S of the 32 regular orbits of ``fast_ld.py``'s POINTS and HOLDOUT against its converged reference
+   (whether panels that a point and its neighbours no longer share keep the indicators' accuracy),
+   and the time, with the node states by numba or in SIMD (:func:`panel_states_ir`).
 
 No test runs this (it times; it is a measurement for the issue notes, made in issue 3's session
 21; the machine's speed moves by a third or more between runs minutes apart, so the ratios are the
 medians of ratios within rounds, and the nanoseconds those ratios times the floor's fastest round).
-``--write`` saves the table to ``benchmarks/results/perstep_design.txt``.
+``--write`` saves the table to ``benchmarks/results/perstep_design.txt`` (with ``--aligned``:
+``perstep_design_aligned.txt``).
 """
 
 from __future__ import annotations
@@ -349,6 +357,257 @@ def run_counts(step_f, t_end, state, pars, tc, max_steps, xs, alpha, beta, kappa
     return out
 
 
+@nb.njit(nogil=True, error_model="numpy")
+def run_aligned(step_f, t_end, state, pars, tcs, hks, max_steps, steps, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta,
+                kappa, lam, simd_f, qrows, states_f=0):
+    """The LD of each lane on panels of ``k`` steps of the batch (``tcs``: (k, 6, order + 1, lanes), the ring of
+    a panel's steps; ``hks``: (k, lanes), their sizes; the last panel may hold fewer), with the fast mode's own
+    quadrature (``fast._panels_simd``: its fields at the nodes, routing test, plain and Hermite rules and
+    careful quadrature, at 6 nodes and 8-node Jacobi rules; ``simd_f``: ``fast._simd_functions``): each lane's
+    node states on the step that holds the node (numba's code, lane by lane, as the fast mode's kernel), the
+    panels queued ``qrows`` at a time.  The same as the fast mode but for where the panels lie: on the steps
+    of each lane instead of on a time grid shared by a point and its neighbours.  ``states_f``: if not 0, the
+    address of :func:`panel_states_ir`'s function, which computes the node states of all four lanes at once
+    (the same values bit for bit)."""
+    lanes = state.shape[1]
+    params = np.array([4.0])
+    scale_dummy = np.zeros(1)
+    k_steps = tcs.shape[0]
+    order = tcs.shape[2] - 1
+    nn = xn.size
+    thi, tlo, last_h, limit = np.zeros(lanes), np.zeros(lanes), np.zeros(lanes), np.zeros(lanes)
+    h = np.zeros(2 * lanes)
+    rem = np.full(lanes, t_end)
+    ok = np.ones(lanes, dtype=np.bool_)
+    done = np.zeros(lanes, dtype=np.bool_)
+    ld = np.zeros(lanes)
+    work = fast._panel_work(lanes, nn, tx.shape[1])
+    qst = np.empty((qrows * nn, 6, lanes))
+    qhalf = np.empty((qrows, lanes))
+    n_panels = np.zeros(lanes, dtype=np.int64)
+    start = np.empty(k_steps + 1)
+    nq = 0
+    slot = 0
+    for _ in range(max_steps):
+        finished = _advance(step_f, t_end, state, pars, thi, tlo, last_h, tcs[slot], h, limit, rem, ok, done, steps)
+        for j in range(lanes):
+            hks[slot, j] = h[j]
+        slot += 1
+        if slot == k_steps or finished:
+            for k in range(slot, k_steps):  # a last panel of fewer steps
+                for j in range(lanes):
+                    hks[k, j] = 0.0
+            for j in range(lanes):
+                start[0] = 0.0
+                for k in range(k_steps):
+                    start[k + 1] = start[k] + (hks[k, j] if k < slot else 0.0)
+                width = start[k_steps]
+                if states_f != 0:
+                    continue
+                for g in range(nn):
+                    t = width * (0.5 * (xn[g] + 1.0))
+                    k = 0
+                    while k + 1 < slot and t >= start[k + 1]:
+                        k += 1
+                    d = t - start[k]
+                    for v in range(6):
+                        y = tcs[k, v, order, j]
+                        for o in range(order - 1, -1, -1):
+                            y = q.fma(y, d, tcs[k, v, o, j])
+                        qst[nq * nn + g, v, j] = y * (pars[2, j] if v >= 4 else 1.0)
+                qhalf[nq, j] = 0.5 * width
+            if states_f != 0:  # the node states and half-widths of all lanes at once, in SIMD (panel_states_ir)
+                hs._call7(states_f, tcs.ctypes.data, hks.ctypes.data, pars[2].ctypes.data,
+                          qst.ctypes.data + 8 * nq * nn * 6 * lanes, qhalf.ctypes.data + 8 * nq * lanes,
+                          scale_dummy.ctypes.data, params.ctypes.data)
+            nq += 1
+            slot = 0
+            if nq == qrows or finished:
+                n_panels[:] = nq
+                fast._panels_simd(qst, 0, nq, n_panels, qhalf, nn, tx.shape[1], xn, wn, hinv, tx, tw, hx, hw, p, alpha,
+                                  beta, kappa, lam, ld, work, simd_f)
+                nq = 0
+        if finished:
+            break
+    return ld
+
+
+def panel_states_ir(order, n_nodes, k_steps):
+    """:func:`run_aligned`'s node states in LLVM IR, the four lanes in one register: ``f(tc, h, scale, st, half,
+    unused, params)`` writes the states at the ``n_nodes`` Gauss--Legendre nodes of the panel of ``k_steps``
+    steps (``tc``: [slot, variable, order, lane], ``h``: [slot, lane]) to ``st`` ([node, variable, lane]; the
+    momenta multiplied by ``scale``) and its half-width to ``half``, each node on the step that holds it by
+    selects (:func:`panel_ir`); the operations of :func:`run_aligned`'s numba code in its order."""
+    xn, _ = np.polynomial.legendre.leggauss(n_nodes)
+    size = 6 * (order + 1) * 4
+
+    def body(b, g, pointers, doubles, t):
+        tc, hp, scp, stp, halfp, _unused = pointers
+        if g is None:
+            return
+        hs_ = [b.load(t.vec(hp, t.i64(4 * k)), align=8) for k in range(k_steps)]
+        starts = [t.const(0.0)]
+        for k in range(k_steps):
+            starts.append(b.fadd(starts[-1], hs_[k]))
+        width = starts[-1]
+        sc = b.load(t.vec(scp, t.i64(0)), align=8)
+        b.store(b.fmul(t.const(0.5), width), t.vec(halfp, t.i64(0)), align=8)
+        for m in range(n_nodes):
+            tm = b.fmul(width, t.const(0.5 * (xn[m] + 1.0)))
+            masks = [b.fcmp_ordered(">=", tm, starts[k]) for k in range(1, k_steps)]
+            start = starts[0]
+            for k in range(1, k_steps):
+                start = b.select(masks[k - 1], starts[k], start)
+            d = b.fsub(tm, start)
+            for v in range(6):
+                def c(o):
+                    value = b.load(t.vec(tc, t.i64(4 * (v * (order + 1) + o))), align=8)
+                    for k in range(1, k_steps):
+                        other = b.load(t.vec(tc, t.i64(k * size + 4 * (v * (order + 1) + o))), align=8)
+                        value = b.select(masks[k - 1], other, value)
+                    return value
+                y = c(order)
+                for o in range(order - 1, -1, -1):
+                    y = b.call(t.fma, [y, d, c(o)])
+                if v >= 4:
+                    y = b.fmul(y, sc)
+                b.store(y, t.vec(stp, t.i64(4 * (6 * m + v))), align=8)
+
+    return _simd.compile_loop(f"panel_states_{order}_{n_nodes}_{k_steps}", 6, 0, body)
+
+
+_STATES_IR = {}
+
+
+def aligned_ld(pend, states, scales, k_steps=4, simd_states=False):
+    """:func:`run_aligned`'s LD of each of ``states`` (n, 4), the momenta divided by ``scales`` (n,); with
+    ``simd_states`` the node states by :func:`panel_states_ir`."""
+    rules = fast._rules(TOL, 0.5)
+    xn, wn, hinv, tx, tw, hx, hw, _ = rules
+    simd_f = fast._simd_functions(rules, 0.5, fast.BATCH)
+    assert np.all(simd_f != 0)
+    out = np.empty(states.shape[0])
+    for start in range(0, states.shape[0], fast.BATCH):
+        block, lanes = fast._padded(states, start)
+        ta, step_f, y0, pars = fast._lanes(pend, block, fast.heyoka_tolerance(TOL))
+        pars[2] = fast._padded(scales, start)[0]
+        y0[4:] /= pars[2]
+        steps = np.zeros(fast.BATCH, dtype=np.int64)
+        states_f = 0
+        if simd_states:
+            key = (ta.order, xn.size, k_steps)
+            if key not in _STATES_IR:
+                _STATES_IR[key] = panel_states_ir(*key)
+            states_f = _STATES_IR[key][0]
+        ld = run_aligned(step_f, B.TAU, y0, pars, np.zeros((k_steps, 6, ta.order + 1, fast.BATCH)),
+                         np.zeros((k_steps, fast.BATCH)), 10**8, steps, xn, wn, hinv, tx, tw, hx, hw, 0.5, pend.alpha,
+                         pend.beta, fast.KAPPA, fast.KAPPA_HERMITE, simd_f, 64, states_f)
+        out[start:start + lanes] = ld[:lanes]
+    return out
+
+
+def aligned_indicators(pend, energy, theta1, p1, k_steps=4):
+    """``chaos_indicators``' LD and D, R, C, S by :func:`aligned_ld` (each neighbour with its centre's momentum
+    scale, as the fast mode gives it)."""
+    from ldpend.indicators import indicators_from_ld
+    from ldpend.section import neighbours
+
+    centre = L.section_state(pend, energy, theta1, p1)
+    nb_states, valid = neighbours(pend, energy, theta1, p1, 1e-4)
+    _, scales = fast.pilot(pend, centre, B.TAU, TOL)
+    ld0 = aligned_ld(pend, centre, scales, k_steps)
+    ld_nb = np.full(valid.shape, np.nan)
+    flat = nb_states[valid]
+    ld_nb[valid] = aligned_ld(pend, flat, np.repeat(scales, valid.sum(axis=1)), k_steps)
+    ind = indicators_from_ld(ld0, ld_nb, 1e-4, valid)
+    return ld0, ind
+
+
+def part_aligned(rounds, ks=(4, 6)):
+    """Part 5: the fast mode's own rules on panels of ``k`` steps of the batch (:func:`run_aligned`, ``k`` in
+    ``ks``): LD and D, R, C, S of the regular orbits of ``fast_ld.py``'s POINTS and HOLDOUT against the converged
+    reference (the fast mode at tol 1e-15 with fast_ld.py's REF quadrature, as its accuracy part), the fast mode
+    itself beside it; and the times against the fast mode's and the floor's on the cost part's points, with the
+    node states by numba and by :func:`panel_states_ir` (asserted the same bit for bit)."""
+    import pandas as pd
+
+    points = B.POINTS + B.HOLDOUT
+    label = np.concatenate([B.sali_labels(B.POINTS), B.sali_labels(B.HOLDOUT)])
+    rows = []
+    for (alpha, sigma, energy), g in B.groups(points):
+        pend = L.DoublePendulum(alpha, sigma)
+        th, pp = g.theta1.to_numpy(), g.p1.to_numpy()
+        with fast.quadrature(**B.REF):
+            ref = L.chaos_indicators(pend, energy, th, pp, mode="fast", rtol=1e-15, atol=1e-15)
+        now = L.chaos_indicators(pend, energy, th, pp, mode="fast", rtol=TOL, atol=TOL)
+        got = {k: aligned_indicators(pend, energy, th, pp, k) for k in ks}
+        for i in range(len(g)):
+            row = {"alpha": alpha, "sigma": sigma, "H0": energy, "theta1": th[i], "p1": pp[i],
+                   "ld_fast": abs(now.LD[i] / ref.LD[i] - 1)}
+            row.update({f"ld_k{k}": abs(got[k][0][i] / ref.LD[i] - 1) for k in ks})
+            for k in B.INDICATORS:
+                row[f"{k}_fast"] = now[k][i] / ref[k][i]
+                row.update({f"{k}_k{kk}": got[kk][1][k][i] / ref[k][i] for kk in ks})
+            rows.append(row)
+    t = pd.DataFrame(rows)
+    reg = label == "regular"
+    names = ["fast"] + [f"k{k}" for k in ks]
+    lines = [B.header("Design study, part 5: the fast mode's own rules on panels of k steps of the batch (issue 3, "
+                      "session 21)").rstrip("\n"), "",
+             f"# LD and indicators of the {reg.sum()} SALI-regular orbits of fast_ld.py's POINTS and HOLDOUT at rtol "
+             f"{TOL:g}, against the converged reference (the fast mode at tol 1e-15, quadrature {B.REF}); "
+             "fast: the fast mode as it is (its panels on a time grid shared by a point and its neighbours); kK: its "
+             "rules (6 nodes, fast.KAPPA, fast.KAPPA_HERMITE, the careful quadrature) on panels of K steps of each "
+             "lane (each trajectory's own), each neighbour with its centre's momentum scale", ""]
+    r = t[reg]
+    lines.append(r.to_string(index=False, float_format=lambda x: f"{x:.3g}"))
+    lines.append("")
+    for name in names:
+        worst = {k: float(np.exp(np.abs(np.log(r[f"{k}_{name}"]))).max()) for k in B.INDICATORS}
+        lines.append(f"{name}: LD max relative error {r[f'ld_{name}'].max():.2e}, median {r[f'ld_{name}'].median():.2e} "
+                     f"(within 1e-8: {(r[f'ld_{name}'] < 1e-8).sum()}/{len(r)}); worst factor from the reference: "
+                     + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()))
+    # time, on the cost part's points
+    groups = [(pend, states, pilot_of) for _, pend, _, _, states, pilot_of in B.cost_groups()]
+    pend, states, pilot_of = groups[0]
+    _, scales = fast.pilot(pend, states, B.TAU, TOL)
+    assert np.array_equal(aligned_ld(pend, states, scales[pilot_of]),
+                          aligned_ld(pend, states, scales[pilot_of], simd_states=True))
+
+    def floor():
+        for pend, states, _ in groups:
+            B.heyoka_floor(pend, states, TOL)
+
+    def fast_mode():
+        for pend, states, pilot_of in groups:
+            integrate_ld(pend, states, tau=B.TAU, mode="fast", rtol=TOL, atol=TOL, pilot_of=pilot_of)
+
+    def aligned(k, simd_states):
+        def fn():
+            for pend, states, pilot_of in groups:
+                _, scales = fast.pilot(pend, states, B.TAU, TOL)
+                aligned_ld(pend, states, scales[pilot_of], k, simd_states)
+        return fn
+
+    timed = [("floor (heyoka_floor)", floor), ("the fast mode", fast_mode),
+             (f"k = {ks[0]}, node states by numba", aligned(ks[0], False))]
+    timed += [(f"k = {k}, node states by panel_states_ir", aligned(k, True)) for k in ks]
+    for _, fn in timed:
+        fn()
+    seconds = {name: [] for name, _ in timed}
+    for _ in range(rounds):
+        for name, fn in timed:
+            t0 = time.perf_counter()
+            fn()
+            seconds[name].append(time.perf_counter() - t0)
+    fl = np.array(seconds[timed[0][0]])
+    lines += ["", f"# time on the cost part's 28 points (140 trajectories), {rounds} interleaved rounds: best, and the "
+              "median of the rounds' ratios to the floor (the node states by numba and by panel_states_ir: the same "
+              "LDs bit for bit, asserted; the pilots, for the momentum scales, included)", ""]
+    for name, _ in timed:
+        lines.append(f"best {min(seconds[name]):.4f} s, /floor {np.median(np.array(seconds[name]) / fl):.3f}  {name}")
+    return "\n".join(lines) + "\n"
+
 def batches(groups):
     """Per batch of ``fast.BATCH`` states: the pendulum, heyoka's integrator, its step's address, the
     initial state (momenta divided by the floor's scales, ``fast.pilot``) and parameters, and how many
@@ -369,8 +628,17 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rounds", type=int, default=9, help="interleaved timed rounds (default 9)")
     parser.add_argument("--write", action="store_true", help="save the table to benchmarks/results/perstep_design.txt")
+    parser.add_argument("--aligned", action="store_true",
+                        help="part 5 only: the fast mode's rules on panels of 4 steps of the batch, accuracy and time "
+                             "(results/perstep_design_aligned.txt with --write)")
     args = parser.parse_args()
     nb.set_num_threads(1)
+    if args.aligned:
+        text = part_aligned(args.rounds)
+        print(text, end="")
+        if args.write:
+            (RESULTS / "perstep_design_aligned.txt").write_text(text)
+        return
     groups = [(pend, states) for _, pend, _, _, states, _ in B.cost_groups()]
     pilots = [pilot_of for *_, pilot_of in B.cost_groups()]
     work = batches(groups)
