@@ -82,6 +82,37 @@ TOL = 1e-8
 ANGLE_SCALE = 2.0 ** -20
 
 
+def _horner(b, t, coefficient, order, d):
+    """``sum_o coefficient(o) d^o`` in IR by Horner's rule with fused multiply-adds (numba's order)."""
+    y = coefficient(order)
+    for o in range(order - 1, -1, -1):
+        y = b.call(t.fma, [y, d, coefficient(o)])
+    return y
+
+
+def _sqrt_sum(b, t, f):
+    """``sum_i |f_i|^(1/2)`` of the four components ``f`` in IR."""
+    r = [b.call(t.sqrt, [b.call(t.fabs, [fi])]) for fi in f]
+    return b.fadd(b.fadd(r[0], r[1]), b.fadd(r[2], r[3]))
+
+
+def _plain_term(b, t, x, sc, weight, acc):
+    """``acc + weight sum_i |f_i|^(1/2)``, ``f`` the field at the state ``x`` (momenta times ``sc``), in IR."""
+    va, vb, vba = t.setup["va"], t.setup["vb"], t.setup["vba"]
+    fld = _simd.field(b, t, va, vb, vba, x[0], x[1], x[2], x[3], b.fmul(x[4], sc), b.fmul(x[5], sc))
+    return b.call(t.fma, [t.const(weight), _sqrt_sum(b, t, (fld[4], fld[5], fld[7], fld[8])), acc])
+
+
+def _add_half(b, t, outp, width, acc):
+    """``out += width / 2 * acc`` (four lanes) in IR."""
+    out = t.vec(outp, t.i64(0))
+    b.store(b.call(t.fma, [b.fmul(t.const(0.5), width), acc, b.load(out, align=8)]), out, align=8)
+
+
+def _field_setup(b, t, alpha, beta):
+    t.setup.update(va=t.splat(alpha), vb=t.splat(beta), vba=t.splat(b.fdiv(beta, alpha)))
+
+
 def nodes_ir(order, n_nodes):
     """``f(tc, h, scale, ld, params)`` in LLVM IR on ``<4 x double>``: for the four lanes of a batch,
     ``ld += h/2 sum_m w_m sum_i |f_i(x_m)|^(1/2)`` over the ``n_nodes`` Gauss--Legendre nodes of the
@@ -95,9 +126,8 @@ def nodes_ir(order, n_nodes):
         tc, hp, scp, outp = pointers
         alpha, beta = doubles
         if g is None:
-            t.setup.update(va=t.splat(alpha), vb=t.splat(beta), vba=t.splat(b.fdiv(beta, alpha)))
+            _field_setup(b, t, alpha, beta)
             return
-        va, vb, vba = t.setup["va"], t.setup["vb"], t.setup["vba"]
         h = b.load(t.vec(hp, t.i64(0)), align=8)
         sc = b.load(t.vec(scp, t.i64(0)), align=8)
         coef = [[b.load(t.vec(tc, t.i64(4 * (v * (order + 1) + o))), align=8) for o in range(order + 1)]
@@ -105,19 +135,35 @@ def nodes_ir(order, n_nodes):
         acc = t.const(0.0)
         for m in range(n_nodes):
             d = b.fmul(h, t.const(0.5 * (xn[m] + 1.0)))
-            x = []
-            for v in range(6):
-                y = coef[v][order]
-                for o in range(order - 1, -1, -1):
-                    y = b.call(t.fma, [y, d, coef[v][o]])
-                x.append(y)
-            fld = _simd.field(b, t, va, vb, vba, x[0], x[1], x[2], x[3], b.fmul(x[4], sc), b.fmul(x[5], sc))
-            r = [b.call(t.sqrt, [b.call(t.fabs, [fi])]) for fi in (fld[4], fld[5], fld[7], fld[8])]
-            acc = b.call(t.fma, [t.const(wn[m]), b.fadd(b.fadd(r[0], r[1]), b.fadd(r[2], r[3])), acc])
-        out = t.vec(outp, t.i64(0))
-        b.store(b.call(t.fma, [b.fmul(t.const(0.5), h), acc, b.load(out, align=8)]), out, align=8)
+            x = [_horner(b, t, coef[v].__getitem__, order, d) for v in range(6)]
+            acc = _plain_term(b, t, x, sc, wn[m], acc)
+        _add_half(b, t, outp, h, acc)
 
     return _simd.compile_loop(f"perstep_{order}_{n_nodes}", 4, 2, body)
+
+
+def _panel_starts(b, t, hp, k_steps):
+    """The starts of a panel's ``k_steps`` steps and its width, from their sizes ``h`` ([slot, lane]), in IR."""
+    starts = [t.const(0.0)]
+    for k in range(k_steps):
+        starts.append(b.fadd(starts[-1], b.load(t.vec(hp, t.i64(4 * k)), align=8)))
+    return starts[:-1], starts[-1]
+
+
+def _node_in_step(b, t, width, starts, fraction):
+    """For the node at ``fraction`` of the panel: the masks ``t >= start_k`` (k >= 1; the node lies in the
+    last step whose mask holds, or in the first) and its offset from that step's start, in IR."""
+    tm = b.fmul(width, t.const(fraction))
+    masks = [b.fcmp_ordered(">=", tm, start) for start in starts[1:]]
+    return masks, b.fsub(tm, _selected(b, masks, starts))
+
+
+def _selected(b, masks, values):
+    """``values[k]`` for the last ``k`` whose ``masks[k - 1]`` holds, else ``values[0]``, lane by lane, in IR."""
+    value = values[0]
+    for mask, other in zip(masks, values[1:]):
+        value = b.select(mask, other, value)
+    return value
 
 
 def panel_ir(order, n_nodes, k_steps, gather=False):
@@ -136,14 +182,9 @@ def panel_ir(order, n_nodes, k_steps, gather=False):
         tc, hp, scp, outp = pointers
         alpha, beta = doubles
         if g is None:
-            t.setup.update(va=t.splat(alpha), vb=t.splat(beta), vba=t.splat(b.fdiv(beta, alpha)))
+            _field_setup(b, t, alpha, beta)
             return
-        va, vb, vba = t.setup["va"], t.setup["vb"], t.setup["vba"]
-        hs_ = [b.load(t.vec(hp, t.i64(4 * k)), align=8) for k in range(k_steps)]
-        starts = [t.const(0.0)]
-        for k in range(1, k_steps):
-            starts.append(b.fadd(starts[-1], hs_[k - 1]))
-        width = b.fadd(starts[-1], hs_[-1])
+        starts, width = _panel_starts(b, t, hp, k_steps)
         sc = b.load(t.vec(scp, t.i64(0)), align=8)
         if gather:
             vi64 = ir.VectorType(ir.IntType(64), 4)
@@ -161,44 +202,42 @@ def panel_ir(order, n_nodes, k_steps, gather=False):
                       for o in range(order + 1)] for v in range(6)] for k in range(k_steps)]
         acc = t.const(0.0)
         for m in range(n_nodes):
-            tm = b.fmul(width, t.const(0.5 * (xn[m] + 1.0)))
-            masks = [b.fcmp_ordered(">=", tm, starts[k]) for k in range(1, k_steps)]
-            start = starts[0]
-            for k in range(1, k_steps):
-                start = b.select(masks[k - 1], starts[k], start)
-            d = b.fsub(tm, start)
-            x = []
+            masks, d = _node_in_step(b, t, width, starts, 0.5 * (xn[m] + 1.0))
             if gather:  # each lane's coefficients from its own slot: one masked gather per coefficient
                 slot = ir.Constant(vi64, [0] * 4)
                 for mask in masks:
                     slot = b.add(slot, b.zext(mask, vi64))
                 lane_offset = b.add(b.mul(slot, ir.Constant(vi64, [8 * size] * 4)), ir.Constant(vi64, [0, 8, 16, 24]))
                 address = b.add(base, lane_offset)
-                for v in range(6):
-                    def c(o):
-                        ptrs = b.inttoptr(b.add(address, ir.Constant(vi64, [32 * (v * (order + 1) + o)] * 4)), pv)
-                        return b.call(gather_f, [ptrs, ir.Constant(ir.IntType(32), 8), all_lanes, t.const(0.0)])
-                    y = c(order)
-                    for o in range(order - 1, -1, -1):
-                        y = b.call(t.fma, [y, d, c(o)])
-                    x.append(y)
-            for v in range(6 if not gather else 0):
-                def c(o):
-                    value = coef[0][v][o]
-                    for k in range(1, k_steps):
-                        value = b.select(masks[k - 1], coef[k][v][o], value)
-                    return value
-                y = c(order)
-                for o in range(order - 1, -1, -1):
-                    y = b.call(t.fma, [y, d, c(o)])
-                x.append(y)
-            fld = _simd.field(b, t, va, vb, vba, x[0], x[1], x[2], x[3], b.fmul(x[4], sc), b.fmul(x[5], sc))
-            r = [b.call(t.sqrt, [b.call(t.fabs, [fi])]) for fi in (fld[4], fld[5], fld[7], fld[8])]
-            acc = b.call(t.fma, [t.const(wn[m]), b.fadd(b.fadd(r[0], r[1]), b.fadd(r[2], r[3])), acc])
-        out = t.vec(outp, t.i64(0))
-        b.store(b.call(t.fma, [b.fmul(t.const(0.5), width), acc, b.load(out, align=8)]), out, align=8)
+
+                def coefficient(v, o):
+                    ptrs = b.inttoptr(b.add(address, ir.Constant(vi64, [32 * (v * (order + 1) + o)] * 4)), pv)
+                    return b.call(gather_f, [ptrs, ir.Constant(ir.IntType(32), 8), all_lanes, t.const(0.0)])
+            else:
+                def coefficient(v, o):
+                    return _selected(b, masks, [coef[k][v][o] for k in range(k_steps)])
+            x = [_horner(b, t, lambda o, v=v: coefficient(v, o), order, d) for v in range(6)]
+            acc = _plain_term(b, t, x, sc, wn[m], acc)
+        _add_half(b, t, outp, width, acc)
 
     return _simd.compile_loop(f"panel_{order}_{n_nodes}_{k_steps}_{int(gather)}", 4, 2, body)
+
+
+@nb.njit(nogil=True, error_model="numpy")
+def _ring_step(step_f, t_end, state, pars, thi, tlo, last_h, tcs, hks, filled, h, limit, rem, ok, done, steps):
+    """:func:`_advance` into the next slot of a panel's ring (``tcs[filled]``: the step's coefficients,
+    ``hks[filled]``: its sizes).  Returns ``(finished, filled, complete)``: all lanes done, the slots now
+    filled, and whether the panel is complete (all ``k`` slots, or the last step: the rest set to size 0)."""
+    finished = _advance(step_f, t_end, state, pars, thi, tlo, last_h, tcs[filled], h, limit, rem, ok, done, steps)
+    for j in range(thi.size):
+        hks[filled, j] = h[j]
+    filled += 1
+    complete = filled == tcs.shape[0] or finished
+    if complete:
+        for k in range(filled, tcs.shape[0]):  # a last panel of fewer steps
+            for j in range(thi.size):
+                hks[k, j] = 0.0
+    return finished, filled, complete
 
 
 @nb.njit(nogil=True, error_model="numpy")
@@ -207,29 +246,26 @@ def run_panels(step_f, t_end, state, pars, tcs, hks, max_steps, steps, panel_f, 
     (k, 6, order + 1, lanes), the ring of the panel's steps; ``hks``: (k, lanes), their sizes) and
     after the last (its missing steps of size 0)."""
     lanes = state.shape[1]
-    k_steps = tcs.shape[0]
-    thi, tlo, last_h, limit = np.zeros(lanes), np.zeros(lanes), np.zeros(lanes), np.zeros(lanes)
-    h = np.zeros(2 * lanes)
-    rem = np.full(lanes, t_end)
-    ok = np.ones(lanes, dtype=np.bool_)
-    done = np.zeros(lanes, dtype=np.bool_)
+    thi, tlo, last_h, limit, h, rem, ok, done = _lane_state(lanes, t_end)
     ld = np.zeros(lanes)
     scale = pars[2].copy()
     slot = 0
     for _ in range(max_steps):
-        finished = _advance(step_f, t_end, state, pars, thi, tlo, last_h, tcs[slot], h, limit, rem, ok, done, steps)
-        for j in range(lanes):
-            hks[slot, j] = h[j]
-        slot += 1
-        if slot == k_steps or finished:
-            for k in range(slot, k_steps):
-                for j in range(lanes):
-                    hks[k, j] = 0.0
+        finished, slot, complete = _ring_step(step_f, t_end, state, pars, thi, tlo, last_h, tcs, hks, slot, h, limit,
+                                              rem, ok, done, steps)
+        if complete:
             hs._call5(panel_f, tcs.ctypes.data, hks.ctypes.data, scale.ctypes.data, ld.ctypes.data, params.ctypes.data)
             slot = 0
         if finished:
             break
     return ld
+
+
+@nb.njit(nogil=True)
+def _lane_state(lanes, t_end):
+    """:func:`_advance`'s arrays for ``lanes`` lanes from time 0: ``thi, tlo, last_h, limit, h, rem, ok, done``."""
+    return (np.zeros(lanes), np.zeros(lanes), np.zeros(lanes), np.zeros(lanes), np.zeros(2 * lanes),
+            np.full(lanes, t_end), np.ones(lanes, dtype=np.bool_), np.zeros(lanes, dtype=np.bool_))
 
 
 @nb.njit(nogil=True, error_model="numpy")
@@ -255,11 +291,7 @@ def _advance(step_f, t_end, state, pars, thi, tlo, last_h, tc, h, limit, rem, ok
 def run_ir(step_f, t_end, state, pars, tc, max_steps, steps, nodes_f, params):
     """Every lane to ``t_end`` by heyoka's step, :func:`nodes_ir`'s function ``nodes_f`` after each step; the sums."""
     lanes = state.shape[1]
-    thi, tlo, last_h, limit = np.zeros(lanes), np.zeros(lanes), np.zeros(lanes), np.zeros(lanes)
-    h = np.zeros(2 * lanes)
-    rem = np.full(lanes, t_end)
-    ok = np.ones(lanes, dtype=np.bool_)
-    done = np.zeros(lanes, dtype=np.bool_)
+    thi, tlo, last_h, limit, h, rem, ok, done = _lane_state(lanes, t_end)
     ld = np.zeros(lanes)
     scale = pars[2].copy()
     for _ in range(max_steps):
@@ -275,11 +307,7 @@ def run_scalar(step_f, t_end, state, pars, tc, max_steps, steps, xn, wn, alpha, 
     """:func:`run_ir` in numba's scalar code (lane by lane, node by node)."""
     lanes = state.shape[1]
     order = tc.shape[1] - 1
-    thi, tlo, last_h, limit = np.zeros(lanes), np.zeros(lanes), np.zeros(lanes), np.zeros(lanes)
-    h = np.zeros(2 * lanes)
-    rem = np.full(lanes, t_end)
-    ok = np.ones(lanes, dtype=np.bool_)
-    done = np.zeros(lanes, dtype=np.bool_)
+    thi, tlo, last_h, limit, h, rem, ok, done = _lane_state(lanes, t_end)
     ld = np.zeros(lanes)
     for _ in range(max_steps):
         finished = _advance(step_f, t_end, state, pars, thi, tlo, last_h, tc, h, limit, rem, ok, done, steps)
@@ -312,11 +340,7 @@ def run_counts(step_f, t_end, state, pars, tc, max_steps, xs, alpha, beta, kappa
     careful quadrature), else min|f| < kappa max|f| (the Hermite rule)]``."""
     lanes = state.shape[1]
     order = tc.shape[1] - 1
-    thi, tlo, last_h, limit = np.zeros(lanes), np.zeros(lanes), np.zeros(lanes), np.zeros(lanes)
-    h = np.zeros(2 * lanes)
-    rem = np.full(lanes, t_end)
-    ok = np.ones(lanes, dtype=np.bool_)
-    done = np.zeros(lanes, dtype=np.bool_)
+    thi, tlo, last_h, limit, h, rem, ok, done = _lane_state(lanes, t_end)
     steps = np.zeros(lanes, dtype=np.int64)
     out = np.zeros(4, dtype=np.int64)
     x = np.empty(6)
@@ -375,11 +399,7 @@ def run_aligned(step_f, t_end, state, pars, tcs, hks, max_steps, steps, xn, wn, 
     k_steps = tcs.shape[0]
     order = tcs.shape[2] - 1
     nn = xn.size
-    thi, tlo, last_h, limit = np.zeros(lanes), np.zeros(lanes), np.zeros(lanes), np.zeros(lanes)
-    h = np.zeros(2 * lanes)
-    rem = np.full(lanes, t_end)
-    ok = np.ones(lanes, dtype=np.bool_)
-    done = np.zeros(lanes, dtype=np.bool_)
+    thi, tlo, last_h, limit, h, rem, ok, done = _lane_state(lanes, t_end)
     ld = np.zeros(lanes)
     work = fast._panel_work(lanes, nn, tx.shape[1])
     qst = np.empty((qrows * nn, 6, lanes))
@@ -389,21 +409,18 @@ def run_aligned(step_f, t_end, state, pars, tcs, hks, max_steps, steps, xn, wn, 
     nq = 0
     slot = 0
     for _ in range(max_steps):
-        finished = _advance(step_f, t_end, state, pars, thi, tlo, last_h, tcs[slot], h, limit, rem, ok, done, steps)
-        for j in range(lanes):
-            hks[slot, j] = h[j]
-        slot += 1
-        if slot == k_steps or finished:
-            for k in range(slot, k_steps):  # a last panel of fewer steps
-                for j in range(lanes):
-                    hks[k, j] = 0.0
+        finished, slot, complete = _ring_step(step_f, t_end, state, pars, thi, tlo, last_h, tcs, hks, slot, h, limit,
+                                              rem, ok, done, steps)
+        if complete and states_f != 0:  # the node states and half-widths of all lanes at once (panel_states_ir)
+            hs._call7(states_f, tcs.ctypes.data, hks.ctypes.data, pars[2].ctypes.data,
+                      qst.ctypes.data + 8 * nq * nn * 6 * lanes, qhalf.ctypes.data + 8 * nq * lanes,
+                      scale_dummy.ctypes.data, params.ctypes.data)
+        elif complete:
             for j in range(lanes):
                 start[0] = 0.0
                 for k in range(k_steps):
-                    start[k + 1] = start[k] + (hks[k, j] if k < slot else 0.0)
+                    start[k + 1] = start[k] + hks[k, j]
                 width = start[k_steps]
-                if states_f != 0:
-                    continue
                 for g in range(nn):
                     t = width * (0.5 * (xn[g] + 1.0))
                     k = 0
@@ -416,10 +433,7 @@ def run_aligned(step_f, t_end, state, pars, tcs, hks, max_steps, steps, xn, wn, 
                             y = q.fma(y, d, tcs[k, v, o, j])
                         qst[nq * nn + g, v, j] = y * (pars[2, j] if v >= 4 else 1.0)
                 qhalf[nq, j] = 0.5 * width
-            if states_f != 0:  # the node states and half-widths of all lanes at once, in SIMD (panel_states_ir)
-                hs._call7(states_f, tcs.ctypes.data, hks.ctypes.data, pars[2].ctypes.data,
-                          qst.ctypes.data + 8 * nq * nn * 6 * lanes, qhalf.ctypes.data + 8 * nq * lanes,
-                          scale_dummy.ctypes.data, params.ctypes.data)
+        if complete:
             nq += 1
             slot = 0
             if nq == qrows or finished:
@@ -445,30 +459,16 @@ def panel_states_ir(order, n_nodes, k_steps):
         tc, hp, scp, stp, halfp, _unused = pointers
         if g is None:
             return
-        hs_ = [b.load(t.vec(hp, t.i64(4 * k)), align=8) for k in range(k_steps)]
-        starts = [t.const(0.0)]
-        for k in range(k_steps):
-            starts.append(b.fadd(starts[-1], hs_[k]))
-        width = starts[-1]
+        starts, width = _panel_starts(b, t, hp, k_steps)
         sc = b.load(t.vec(scp, t.i64(0)), align=8)
         b.store(b.fmul(t.const(0.5), width), t.vec(halfp, t.i64(0)), align=8)
         for m in range(n_nodes):
-            tm = b.fmul(width, t.const(0.5 * (xn[m] + 1.0)))
-            masks = [b.fcmp_ordered(">=", tm, starts[k]) for k in range(1, k_steps)]
-            start = starts[0]
-            for k in range(1, k_steps):
-                start = b.select(masks[k - 1], starts[k], start)
-            d = b.fsub(tm, start)
+            masks, d = _node_in_step(b, t, width, starts, 0.5 * (xn[m] + 1.0))
             for v in range(6):
-                def c(o):
-                    value = b.load(t.vec(tc, t.i64(4 * (v * (order + 1) + o))), align=8)
-                    for k in range(1, k_steps):
-                        other = b.load(t.vec(tc, t.i64(k * size + 4 * (v * (order + 1) + o))), align=8)
-                        value = b.select(masks[k - 1], other, value)
-                    return value
-                y = c(order)
-                for o in range(order - 1, -1, -1):
-                    y = b.call(t.fma, [y, d, c(o)])
+                def coefficient(o, v=v):
+                    return _selected(b, masks, [b.load(t.vec(tc, t.i64(k * size + 4 * (v * (order + 1) + o))), align=8)
+                                                for k in range(k_steps)])
+                y = _horner(b, t, coefficient, order, d)
                 if v >= 4:
                     y = b.fmul(y, sc)
                 b.store(y, t.vec(stp, t.i64(4 * (6 * m + v))), align=8)
@@ -523,6 +523,41 @@ def aligned_indicators(pend, energy, theta1, p1, k_steps=4):
     return ld0, ind
 
 
+def aligned_regular(ks=(4, 6), n=100, seed=21, t_final=5000.0):
+    """Part 5's second check, on ``fast_ld.py``'s classification part's regular orbits (its ``regular_orbits``:
+    ``n`` points per level of ``REGULAR_LEVELS``, those SALI calls regular, against the fast mode at tol 1e-12
+    with quadrature REF2): each layout's worst factor per indicator and how many orbits have one beyond 2 (the
+    check that moved ``fast.KAPPA`` in issue 3's session 14)."""
+    lines = [f"# the regular orbits of fast_ld.py's classification part: {n} points per level of REGULAR_LEVELS "
+             f"(sample_section, seed {seed}), those SALI (t_final {t_final:g}) calls regular; D, R, C, S / converged "
+             f"(fast mode, tol 1e-12, quadrature {B.REF2}), rtol {TOL:g}", ""]
+    total = {"fast": 0, **{f"k{k}": 0 for k in ks}}
+    n_reg = 0
+    for alpha, sigma, energy in B.REGULAR_LEVELS:
+        pend = L.DoublePendulum(alpha, sigma)
+        pts = L.sample_section(pend, energy, n, seed=seed)
+        chaotic = L.sali(pend, energy, pts[:, 0], pts[:, 1], t_final=t_final)["chaotic"].to_numpy(dtype=bool)
+        reg = pts[~chaotic]
+        n_reg += len(reg)
+        with fast.quadrature(**B.REF2):
+            conv = L.chaos_indicators(pend, energy, reg[:, 0], reg[:, 1], mode="fast", rtol=1e-12, atol=1e-12)
+        got = {"fast": L.chaos_indicators(pend, energy, reg[:, 0], reg[:, 1], mode="fast", rtol=TOL, atol=TOL)}
+        for k in ks:
+            got[f"k{k}"] = aligned_indicators(pend, energy, reg[:, 0], reg[:, 1], k)[1]
+        parts = []
+        for name, res in got.items():
+            f = {k: np.exp(np.abs(np.log(np.asarray(res[k]) / conv[k].to_numpy()))) for k in B.INDICATORS}
+            worst = np.maximum.reduce([f[k] for k in B.INDICATORS])
+            beyond = int((worst > 2).sum())
+            total[name] += beyond
+            parts.append(f"{name}: " + ", ".join(f"{k} {f[k].max():.3g}" for k in B.INDICATORS) + f"; {beyond} beyond 2")
+        lines.append(f"alpha = {alpha:g}, sigma = {sigma:g}, H0 = {energy:g}: {len(reg)} regular; worst factor "
+                     + "; ".join(parts))
+    lines.append(f"all levels: {n_reg} regular orbits; with an indicator beyond a factor 2: "
+                 + ", ".join(f"{m} {c}" for m, c in total.items()))
+    return lines
+
+
 def part_aligned(rounds, ks=(4, 6)):
     """Part 5: the fast mode's own rules on panels of ``k`` steps of the batch (:func:`run_aligned`, ``k`` in
     ``ks``): LD and D, R, C, S of the regular orbits of ``fast_ld.py``'s POINTS and HOLDOUT against the converged
@@ -567,6 +602,7 @@ def part_aligned(rounds, ks=(4, 6)):
         lines.append(f"{name}: LD max relative error {r[f'ld_{name}'].max():.2e}, median {r[f'ld_{name}'].median():.2e} "
                      f"(within 1e-8: {(r[f'ld_{name}'] < 1e-8).sum()}/{len(r)}); worst factor from the reference: "
                      + ", ".join(f"{k} {v:.3g}" for k, v in worst.items()))
+    lines += [""] + aligned_regular(ks)
     # time, on the cost part's points
     groups = [(pend, states, pilot_of) for _, pend, _, _, states, pilot_of in B.cost_groups()]
     pend, states, pilot_of = groups[0]
@@ -601,11 +637,13 @@ def part_aligned(rounds, ks=(4, 6)):
             fn()
             seconds[name].append(time.perf_counter() - t0)
     fl = np.array(seconds[timed[0][0]])
+    fm = np.array(seconds[timed[1][0]])
     lines += ["", f"# time on the cost part's 28 points (140 trajectories), {rounds} interleaved rounds: best, and the "
-              "median of the rounds' ratios to the floor (the node states by numba and by panel_states_ir: the same "
-              "LDs bit for bit, asserted; the pilots, for the momentum scales, included)", ""]
+              "medians of the rounds' ratios to the floor and to the fast mode (the node states by numba and by "
+              "panel_states_ir: the same LDs bit for bit, asserted; the pilots, for the momentum scales, included)", ""]
     for name, _ in timed:
-        lines.append(f"best {min(seconds[name]):.4f} s, /floor {np.median(np.array(seconds[name]) / fl):.3f}  {name}")
+        sec = np.array(seconds[name])
+        lines.append(f"best {sec.min():.4f} s, /floor {np.median(sec / fl):.3f}, /fast {np.median(sec / fm):.3f}  {name}")
     return "\n".join(lines) + "\n"
 
 def batches(groups):
@@ -663,44 +701,32 @@ def main():
             total += steps[:lanes].sum()
         return total
 
-    def per_step(n, simd=True):
+    def over_batches(run_one):
+        """A timed function: ``run_one(pend, step_f, y0, pars, steps)`` on every batch (a copy of its initial
+        state), the real lanes' LDs concatenated."""
         def fn():
-            lds = []
-            for pend, ta, step_f, y0, pars, lanes in work:
-                steps = np.zeros(fast.BATCH, dtype=np.int64)
-                tc = np.zeros((6, order + 1, fast.BATCH))
-                if simd:
-                    params = np.array([4.0, pend.alpha, pend.beta])
-                    ld = run_ir(step_f, B.TAU, y0.copy(), pars, tc, 10**8, steps, compiled[n][0], params)
-                else:
-                    ld = run_scalar(step_f, B.TAU, y0.copy(), pars, tc, 10**8, steps, xn3, wn3, pend.alpha, pend.beta)
-                lds.append(ld[:lanes])
-            return np.concatenate(lds)
+            return np.concatenate([run_one(pend, step_f, y0.copy(), pars, np.zeros(fast.BATCH, dtype=np.int64))[:lanes]
+                                   for pend, ta, step_f, y0, pars, lanes in work])
         return fn
+
+    def per_step(n, simd=True):
+        if simd:
+            return over_batches(lambda pend, step_f, y0, pars, steps: run_ir(
+                step_f, B.TAU, y0, pars, np.zeros((6, order + 1, fast.BATCH)), 10**8, steps, compiled[n][0],
+                np.array([4.0, pend.alpha, pend.beta])))
+        return over_batches(lambda pend, step_f, y0, pars, steps: run_scalar(
+            step_f, B.TAU, y0, pars, np.zeros((6, order + 1, fast.BATCH)), 10**8, steps, xn3, wn3, pend.alpha,
+            pend.beta))
 
     def panels(gather):
-        def fn():
-            lds = []
-            for pend, ta, step_f, y0, pars, lanes in work:
-                steps = np.zeros(fast.BATCH, dtype=np.int64)
-                tcs = np.zeros((panel_k, 6, order + 1, fast.BATCH))
-                params = np.array([4.0, pend.alpha, pend.beta])
-                lds.append(run_panels(step_f, B.TAU, y0.copy(), pars, tcs, np.zeros((panel_k, fast.BATCH)), 10**8,
-                                      steps, panel_fs[gather][0], params)[:lanes])
-            return np.concatenate(lds)
-        return fn
+        return over_batches(lambda pend, step_f, y0, pars, steps: run_panels(
+            step_f, B.TAU, y0, pars, np.zeros((panel_k, 6, order + 1, fast.BATCH)), np.zeros((panel_k, fast.BATCH)),
+            10**8, steps, panel_fs[gather][0], np.array([4.0, pend.alpha, pend.beta])))
 
     def derivative(n):
-        def fn():
-            lds = []
-            for pend, ta, step_f, y0, pars, lanes in work:
-                steps = np.zeros(fast.BATCH, dtype=np.int64)
-                y8 = np.vstack([y0, np.zeros((2, fast.BATCH))])
-                ld = run_ir(step8_f, B.TAU, y8, pars, np.zeros((8, order + 1, fast.BATCH)), 10**8, steps,
-                            derivative_fs[n][0], np.array([4.0]))
-                lds.append(ld[:lanes])
-            return np.concatenate(lds)
-        return fn
+        return over_batches(lambda pend, step_f, y0, pars, steps: run_ir(
+            step8_f, B.TAU, np.vstack([y0, np.zeros((2, fast.BATCH))]), pars, np.zeros((8, order + 1, fast.BATCH)),
+            10**8, steps, derivative_fs[n][0], np.array([4.0])))
 
     def fast_mode():
         return np.concatenate([integrate_ld(pend, states, tau=B.TAU, mode="fast", rtol=TOL, atol=TOL,
@@ -912,15 +938,9 @@ def derivative_ir(order, n_nodes):
         acc = t.const(0.0)
         for m in range(n_nodes):
             d = b.fmul(h, t.const(0.5 * (xn[m] + 1.0)))
-            r = []
-            for i in range(4):
-                y = coef[i][order - 1]
-                for o in range(order - 2, -1, -1):
-                    y = b.call(t.fma, [y, d, coef[i][o]])
-                r.append(b.call(t.sqrt, [b.call(t.fabs, [b.fmul(y, factors[i])])]))
-            acc = b.call(t.fma, [t.const(wn[m]), b.fadd(b.fadd(r[0], r[1]), b.fadd(r[2], r[3])), acc])
-        out = t.vec(outp, t.i64(0))
-        b.store(b.call(t.fma, [b.fmul(t.const(0.5), h), acc, b.load(out, align=8)]), out, align=8)
+            f = [b.fmul(_horner(b, t, coef[i].__getitem__, order - 1, d), factors[i]) for i in range(4)]
+            acc = b.call(t.fma, [t.const(wn[m]), _sqrt_sum(b, t, f), acc])
+        _add_half(b, t, outp, h, acc)
 
     return _simd.compile_loop(f"derivative_{order}_{n_nodes}", 4, 0, body)
 
