@@ -42,9 +42,11 @@ one thread, the floor's momentum scales), without changing the fast mode:
 5. (``--aligned``, its own results file) **The fast mode's own rules on panels of k steps of the
    batch** (:func:`run_aligned`: the node states on each lane's own steps, then ``fast._panels_simd``,
    the fast mode's fields, routing, plain and Hermite rules and careful quadrature): LD and D, R, C,
-   S of the 32 regular orbits of ``fast_ld.py``'s POINTS and HOLDOUT against its converged reference
-   (whether panels that a point and its neighbours no longer share keep the indicators' accuracy),
-   and the time, with the node states by numba or in SIMD (:func:`panel_states_ir`).
+   S of the 32 regular orbits of ``fast_ld.py``'s POINTS and HOLDOUT against its converged reference,
+   and of the 196 regular orbits of its classification part's ``REGULAR_LEVELS`` against theirs
+   (:func:`aligned_regular`: whether panels that a point and its neighbours no longer share keep
+   the indicators' accuracy), and the time, with the node states by numba or in SIMD
+   (:func:`panel_states_ir`).
 
 No test runs this (it times; it is a measurement for the issue notes, made in issue 3's session
 21; the machine's speed moves by a third or more between runs minutes apart, so the ratios are the
@@ -388,8 +390,8 @@ def run_aligned(step_f, t_end, state, pars, tcs, hks, max_steps, steps, xn, wn, 
     a panel's steps; ``hks``: (k, lanes), their sizes; the last panel may hold fewer), with the fast mode's own
     quadrature (``fast._panels_simd``: its fields at the nodes, routing test, plain and Hermite rules and
     careful quadrature, at 6 nodes and 8-node Jacobi rules; ``simd_f``: ``fast._simd_functions``): each lane's
-    node states on the step that holds the node (numba's code, lane by lane, as the fast mode's kernel), the
-    panels queued ``qrows`` at a time.  The same as the fast mode but for where the panels lie: on the steps
+    node states on the step that holds the node (numba's code, lane by lane and one variable's Horner chain at a
+    time, where the fast mode's kernel runs six side by side), the panels queued ``qrows`` at a time.  The same as the fast mode but for where the panels lie: on the steps
     of each lane instead of on a time grid shared by a point and its neighbours.  ``states_f``: if not 0, the
     address of :func:`panel_states_ir`'s function, which computes the node states of all four lanes at once
     (the same values bit for bit)."""
