@@ -336,6 +336,31 @@ def run_scalar(step_f, t_end, state, pars, tc, max_steps, steps, xn, wn, alpha, 
 
 
 @nb.njit(nogil=True, error_model="numpy")
+def _observe(f, pos, neg, lo, hi):
+    """The routing test's record of one node's field ``f`` (four components): signs seen, min and max |f_i|."""
+    for i in range(4):
+        pos[i] |= f[i] > 0.0
+        neg[i] |= f[i] < 0.0
+        lo[i] = min(lo[i], abs(f[i]))
+        hi[i] = max(hi[i], abs(f[i]))
+
+
+@nb.njit(nogil=True, error_model="numpy")
+def _tally(pos, neg, lo, hi, kappa, lam):
+    """The fast mode's routing test (``fast._rule_kind``) on a panel's record (:func:`_observe`): how many of
+    its four components change sign, go to the careful quadrature, and go to the Hermite rule."""
+    changes = careful = hermite = 0
+    for i in range(4):
+        change = pos[i] and neg[i]
+        changes += change
+        if change or lo[i] < lam * hi[i]:
+            careful += 1
+        elif lo[i] < kappa * hi[i]:
+            hermite += 1
+    return changes, careful, hermite
+
+
+@nb.njit(nogil=True, error_model="numpy")
 def run_counts(step_f, t_end, state, pars, tc, max_steps, xs, alpha, beta, kappa, lam):
     """Every lane to ``t_end``; per lane-step and component, on the field at the step's fractions
     ``xs`` (in [0, 1]): ``[lane-steps, a sign change, min|f| < lam max|f| or a sign change (the
@@ -365,19 +390,11 @@ def run_counts(step_f, t_end, state, pars, tc, max_steps, xs, alpha, beta, kappa
                     for o in range(order - 1, -1, -1):
                         y = q.fma(y, d, tc[v, o, j])
                     x[v] = y
-                f = fast._field(x[0], x[1], x[2], x[3], x[4] * sc, x[5] * sc, alpha, beta)
-                for i in range(4):
-                    pos[i] |= f[i] > 0.0
-                    neg[i] |= f[i] < 0.0
-                    lo[i] = min(lo[i], abs(f[i]))
-                    hi[i] = max(hi[i], abs(f[i]))
-            for i in range(4):
-                change = pos[i] and neg[i]
-                out[1] += change
-                if change or lo[i] < lam * hi[i]:
-                    out[2] += 1
-                elif lo[i] < kappa * hi[i]:
-                    out[3] += 1
+                _observe(fast._field(x[0], x[1], x[2], x[3], x[4] * sc, x[5] * sc, alpha, beta), pos, neg, lo, hi)
+            changes, careful, hermite = _tally(pos, neg, lo, hi, kappa, lam)
+            out[1] += changes
+            out[2] += careful
+            out[3] += hermite
         if finished:
             break
     return out
@@ -385,16 +402,18 @@ def run_counts(step_f, t_end, state, pars, tc, max_steps, xs, alpha, beta, kappa
 
 @nb.njit(nogil=True, error_model="numpy")
 def run_aligned(step_f, t_end, state, pars, tcs, hks, max_steps, steps, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta,
-                kappa, lam, simd_f, qrows, states_f=0):
+                kappa, lam, simd_f, qrows, states_f, counts):
     """The LD of each lane on panels of ``k`` steps of the batch (``tcs``: (k, 6, order + 1, lanes), the ring of
     a panel's steps; ``hks``: (k, lanes), their sizes; the last panel may hold fewer), with the fast mode's own
     quadrature (``fast._panels_simd``: its fields at the nodes, routing test, plain and Hermite rules and
     careful quadrature, at 6 nodes and 8-node Jacobi rules; ``simd_f``: ``fast._simd_functions``): each lane's
     node states on the step that holds the node (numba's code, lane by lane and one variable's Horner chain at a
-    time, where the fast mode's kernel runs six side by side), the panels queued ``qrows`` at a time.  The same as the fast mode but for where the panels lie: on the steps
-    of each lane instead of on a time grid shared by a point and its neighbours.  ``states_f``: if not 0, the
-    address of :func:`panel_states_ir`'s function, which computes the node states of all four lanes at once
-    (the same values bit for bit)."""
+    time, where the fast mode's kernel runs six side by side), the panels queued ``qrows`` at a time.  The
+    same as the fast mode but for where the panels lie: on the steps of each lane instead of on a time grid
+    shared by a point and its neighbours.  ``states_f``: if not 0, the address of :func:`panel_states_ir`'s
+    function, which computes the node states of all four lanes at once (the same values bit for bit).
+    ``counts`` (4 int64, or empty): incremented by ``[lane-steps, panel components, careful, Hermite]`` by
+    the fast mode's routing test on the fields at the panels' nodes (all lanes)."""
     lanes = state.shape[1]
     params = np.array([4.0])
     scale_dummy = np.zeros(1)
@@ -440,12 +459,37 @@ def run_aligned(step_f, t_end, state, pars, tcs, hks, max_steps, steps, xn, wn, 
             slot = 0
             if nq == qrows or finished:
                 n_panels[:] = nq
+                if counts.size:
+                    _count_rules(qst, nq, nn, alpha, beta, kappa, lam, counts)
                 fast._panels_simd(qst, 0, nq, n_panels, qhalf, nn, tx.shape[1], xn, wn, hinv, tx, tw, hx, hw, p, alpha,
                                   beta, kappa, lam, ld, work, simd_f)
                 nq = 0
         if finished:
             break
+    if counts.size:
+        counts[0] += steps.sum()
     return ld
+
+
+@nb.njit(nogil=True, error_model="numpy")
+def _count_rules(qst, nq, nn, alpha, beta, kappa, lam, counts):
+    """:func:`run_aligned`'s ``counts[1:]`` for the ``nq`` queued panels of ``qst``: components, and those the
+    routing test (``fast._rule_kind``'s) sends to the careful quadrature and to the Hermite rule."""
+    lanes = qst.shape[2]
+    for k in range(nq):
+        for j in range(lanes):
+            lo = np.full(4, np.inf)
+            hi = np.zeros(4)
+            pos = np.zeros(4, dtype=np.bool_)
+            neg = np.zeros(4, dtype=np.bool_)
+            for g in range(nn):
+                r = k * nn + g
+                _observe(fast._field(qst[r, 0, j], qst[r, 1, j], qst[r, 2, j], qst[r, 3, j], qst[r, 4, j],
+                                     qst[r, 5, j], alpha, beta), pos, neg, lo, hi)
+            _, careful, hermite = _tally(pos, neg, lo, hi, kappa, lam)
+            counts[1] += 4
+            counts[2] += careful
+            counts[3] += hermite
 
 
 def panel_states_ir(order, n_nodes, k_steps):
@@ -481,9 +525,10 @@ def panel_states_ir(order, n_nodes, k_steps):
 _STATES_IR = {}
 
 
-def aligned_ld(pend, states, scales, k_steps=4, simd_states=False):
+def aligned_ld(pend, states, scales, k_steps=4, simd_states=False, counts=None):
     """:func:`run_aligned`'s LD of each of ``states`` (n, 4), the momenta divided by ``scales`` (n,); with
-    ``simd_states`` the node states by :func:`panel_states_ir`."""
+    ``simd_states`` the node states by :func:`panel_states_ir`; ``counts``: :func:`run_aligned`'s."""
+    counts = np.zeros(0, dtype=np.int64) if counts is None else counts
     rules = fast._rules(TOL, 0.5)
     xn, wn, hinv, tx, tw, hx, hw, _ = rules
     simd_f = fast._simd_functions(rules, 0.5, fast.BATCH)
@@ -503,7 +548,7 @@ def aligned_ld(pend, states, scales, k_steps=4, simd_states=False):
             states_f = _STATES_IR[key][0]
         ld = run_aligned(step_f, B.TAU, y0, pars, np.zeros((k_steps, 6, ta.order + 1, fast.BATCH)),
                          np.zeros((k_steps, fast.BATCH)), 10**8, steps, xn, wn, hinv, tx, tw, hx, hw, 0.5, pend.alpha,
-                         pend.beta, fast.KAPPA, fast.KAPPA_HERMITE, simd_f, 64, states_f)
+                         pend.beta, fast.KAPPA, fast.KAPPA_HERMITE, simd_f, 64, states_f, counts)
         out[start:start + lanes] = ld[:lanes]
     return out
 
@@ -607,6 +652,22 @@ def part_aligned(rounds, ks=(4, 6)):
     lines += [""] + aligned_regular(ks)
     # time, on the cost part's points
     groups = [(pend, states, pilot_of) for _, pend, _, _, states, pilot_of in B.cost_groups()]
+    lines += ["", "# how often these panels need the other rules (the fast mode's routing test on the fields at their "
+              "nodes), per lane-step of the cost part's 140 trajectories (padding lanes included)", ""]
+    for k in ks:
+        counts = np.zeros(4, dtype=np.int64)
+        for pend, states, pilot_of in groups:
+            _, scales = fast.pilot(pend, states, B.TAU, TOL)
+            aligned_ld(pend, states, scales[pilot_of], k, True, counts)
+        lines.append(f"k = {k}: {counts[1] / 4 / counts[0]:.3f} panels, careful {counts[2] / counts[0]:.3f}, Hermite "
+                     f"{counts[3] / counts[0]:.3f}, plain {(counts[1] - counts[2] - counts[3]) / counts[0]:.3f} "
+                     "components per lane-step")
+    panels = panel_counts()
+    if panels is not None:
+        total, n_hermite, n_careful = panels
+        lines.append(f"(the fast mode's base panels, fast_ld_budget.txt: {total / 4 / counts[0]:.3f} panels, careful "
+                     f"{n_careful / counts[0]:.3f}, Hermite {n_hermite / counts[0]:.3f} per lane-step, over these "
+                     "lane-steps; its sub-panels, fast.SPLIT, not counted)")
     pend, states, pilot_of = groups[0]
     _, scales = fast.pilot(pend, states, B.TAU, TOL)
     assert np.array_equal(aligned_ld(pend, states, scales[pilot_of]),
