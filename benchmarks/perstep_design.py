@@ -112,6 +112,7 @@ def _add_half(b, t, outp, width, acc):
 
 
 def _field_setup(b, t, alpha, beta):
+    """alpha, beta and beta / alpha as vectors in ``t.setup``, for :func:`_plain_term` (IR, the entry block)."""
     t.setup.update(va=t.splat(alpha), vb=t.splat(beta), vba=t.splat(b.fdiv(beta, alpha)))
 
 
@@ -740,8 +741,9 @@ def main():
         if args.write:
             (RESULTS / "perstep_design_aligned.txt").write_text(text)
         return
-    groups = [(pend, states) for _, pend, _, _, states, _ in B.cost_groups()]
-    pilots = [pilot_of for *_, pilot_of in B.cost_groups()]
+    cost = list(B.cost_groups())
+    groups = [(pend, states) for _, pend, _, _, states, _ in cost]
+    pilots = [pilot_of for *_, pilot_of in cost]
     work = batches(groups)
     order = work[0][1].order
     compiled = {n: nodes_ir(order, n) for n in (2, 3, 4, 6)}
