@@ -375,6 +375,11 @@ SPLIT = 1.5
 M_MAX = 64
 #: Sub-panels queued per lane before the quadrature runs (rows of one :func:`_panels` call).
 _QROWS = 64
+#: Panels whose careful components go to one call of the careful quadrature (:func:`_panels_sized`):
+#: its results do not depend on which components it is given together, so the LDs do not depend on
+#: this; fewer calls, less of numba's reference counting at each call's entry and exit
+#: (``_careful_simd`` takes 44 ``NRT_incref`` and 66 ``NRT_decref`` calls each time).
+CAREFUL_PANELS = 16
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -415,25 +420,26 @@ def _panels_simd(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv, 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _rules_numba(st, k, k0, n_panels, halves, n_nodes, wn, hx, hw, p, alpha, beta, kappa, lam, fv, dfv, plain, kinds,
-                 hv, params, simd_f):
+                 hv, params, simd_f, g):
     """Panel ``k`` of :func:`_panels_sized` in numba's code: the fields and derivatives at its nodes
     (:func:`_node_fields`), and for each component of each lane with ``k < n_panels[j]`` its kind
-    (``kinds[i, j]``: 1 for the careful quadrature, 0 otherwise) and, for the others, the plain or
-    the Hermite rule's integral (``plain[i, j]``).  (``params``, ``simd_f``: not read.)"""
+    (``kinds[g, i, j]``: 1 for the careful quadrature, 0 otherwise) and, for the others, the plain or
+    the Hermite rule's integral (``plain[g, i, j]``; ``g``: the panel's slot in its group of
+    ``CAREFUL_PANELS``).  (``params``, ``simd_f``: not read.)"""
     _node_fields(st, (k - k0) * n_nodes, n_nodes, alpha, beta, halves[k - k0], fv, dfv)
     for j in range(fv.shape[2]):
         if k >= n_panels[j]:
             continue
         for i in range(4):
             rule = _rule_kind(fv, i, j, n_nodes, kappa, lam)
-            kinds[i, j] = 1.0 if rule == 2 else 0.0
+            kinds[g, i, j] = 1.0 if rule == 2 else 0.0
             if rule == 1:
-                plain[i, j] = _hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, p, hv)
+                plain[g, i, j] = _hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, p, hv)
             elif rule == 0:
                 sacc = 0.0
                 for m in range(n_nodes):
                     sacc += wn[m] * _q.powp(fv[i, m, j], p)
-                plain[i, j] = sacc
+                plain[g, i, j] = sacc
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -462,14 +468,15 @@ def _rule_kind(fv, i, j, n_nodes, kappa, lam):
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _rules_simd(st, k, k0, n_panels, halves, n_nodes, wn, hx, hw, p, alpha, beta, kappa, lam, fv, dfv, plain, kinds,
-                hv, params, simd_f):
+                hv, params, simd_f, g):
     """:func:`_rules_numba` by :func:`ldpend._simd.panel_rules`' function ``simd_f[0]``, all lanes at
     once (``params``: its parameter block, set by :func:`_panels_sized`), the same values bit for
     bit (the careful components' kinds nonzero, not 1)."""
     lanes = fv.shape[2]
     row = 6 * lanes * n_nodes  # elements per panel of st
+    slot = 8 * 4 * lanes * g  # bytes to slot g of plain and kinds
     _hs._call7(simd_f[0], st.ctypes.data + 8 * row * (k - k0), halves.ctypes.data + 8 * lanes * (k - k0),
-               plain.ctypes.data, kinds.ctypes.data, fv.ctypes.data, dfv.ctypes.data, params.ctypes.data)
+               plain.ctypes.data + slot, kinds.ctypes.data + slot, fv.ctypes.data, dfv.ctypes.data, params.ctypes.data)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -490,8 +497,8 @@ def _careful_simd(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, n_jacobi, datas_t
 
     Not inlined: inlined into :func:`_panels_simd`, the first fast-mode call compiled for 142 s
     instead of 64, most of it numba's inlining pass (issue 3, session 19, numba's pipeline timings,
-    a one-off measurement); a call per panel with careful components instead (:func:`_panels_sized` passes
-    ``nc`` as an int64, not the literal 0 it starts from, or numba compiles it twice)."""
+    a one-off measurement); a call per group of :data:`CAREFUL_PANELS` panels instead (:func:`_panels_sized`
+    passes ``nc`` as an int64, not the literal 0 it starts from, or numba compiles it twice)."""
     for c in range(nc):
         for m in range(12):
             datas_t[m, c] = datas[c, m]
@@ -513,10 +520,11 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
     rule if min |f_i| >= ``kappa`` max |f_i| there, else the Gauss rule of ``hw`` (``2 n_nodes``
     points) on its Hermite interpolant (values at those points ``data @ hx``,
     :func:`ldpend._quadrature.hermite_gauss`) if min |f_i| >= ``lam`` max |f_i|; the careful
-    quadrature (:func:`ldpend._quadrature.careful_batch`) on all the others of the panel
-    together.  Each column's panels are added to ``ld[j]`` one at a time, in order, each as the sum
+    quadrature (:func:`ldpend._quadrature.careful_batch`) on all the others of
+    :data:`CAREFUL_PANELS` panels together (one call: each integral depends on its own component
+    only).  Each column's panels are added to ``ld[j]`` one at a time, in order, each as the sum
     over its components, so its result depends neither on the other columns nor on how its panels
-    are split between calls.
+    are split between calls or grouped for the careful quadrature.
 
     ``rules_f``, ``careful_f``: how, functions passed at compile time (a function argument of this
     inlined body is resolved where it is compiled, so each kernel holds one path; numba's dead
@@ -536,47 +544,55 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
     fv, dfv, datas, ws, plain, which, hv, kinds, params, datas_t, params_c = work
     lanes = ld.size
     results = ws[-1]
+    group = plain.shape[0]  # panels per call of careful_f (CAREFUL_PANELS)
     params[0] = lanes  # the parameter block of _rules_simd
     params[1] = alpha
     params[2] = beta
     params[3] = kappa
     params[4] = lam
-    for k in range(k0, k1):
-        rules_f(st, k, k0, n_panels, halves, n_nodes, wn, hx, hw, p, alpha, beta, kappa, lam, fv, dfv, plain, kinds, hv,
-                params, simd_f)
+    for g0 in range(k0, k1, group):
+        g1 = min(k1, g0 + group)
         nc = np.int64(0)  # (not the literal 0: careful_f, a call, would be compiled for it too)
-        for j in range(lanes):
-            if k >= n_panels[j]:
-                continue
-            for i in range(4):
-                if kinds[i, j] != 0.0:
-                    for m in range(n_nodes):
-                        datas[nc, m] = fv[i, m, j]
-                        datas[nc, n_nodes + m] = dfv[i, m, j]
-                    which[i, j] = nc
-                    nc += 1
-                else:
-                    which[i, j] = -1
+        for k in range(g0, g1):
+            g = k - g0
+            rules_f(st, k, k0, n_panels, halves, n_nodes, wn, hx, hw, p, alpha, beta, kappa, lam, fv, dfv, plain, kinds,
+                    hv, params, simd_f, g)
+            for j in range(lanes):
+                if k >= n_panels[j]:
+                    continue
+                for i in range(4):
+                    if kinds[g, i, j] != 0.0:
+                        for m in range(n_nodes):
+                            datas[nc, m] = fv[i, m, j]
+                            datas[nc, n_nodes + m] = dfv[i, m, j]
+                        which[g, i, j] = nc
+                        nc += 1
+                    else:
+                        which[g, i, j] = -1
         if nc > 0:
             careful_f(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, n_jacobi, datas_t, params_c, simd_f)
-        for j in range(lanes):
-            if k >= n_panels[j]:
-                continue
-            half = halves[k - k0, j]
-            a_j = 0.0
-            for i in range(4):
-                c = which[i, j]
-                a_j += half * (results[c] if c >= 0 else plain[i, j])
-            ld[j] += a_j
+        for k in range(g0, g1):
+            g = k - g0
+            for j in range(lanes):
+                if k >= n_panels[j]:
+                    continue
+                half = halves[k - k0, j]
+                a_j = 0.0
+                for i in range(4):
+                    c = which[g, i, j]
+                    a_j += half * (results[c] if c >= 0 else plain[g, i, j])
+                ld[j] += a_j
 
 
 @nb.njit(cache=True)
 def _panel_work(lanes, n_nodes, n_jacobi):
-    """Work arrays of :func:`_panels` for ``lanes`` columns."""
-    return (np.empty((4, n_nodes, lanes)), np.empty((4, n_nodes, lanes)), np.empty((4 * lanes, 2 * n_nodes)),
-            _q.workspace(4 * lanes, 2 * n_nodes, n_nodes, n_jacobi), np.empty((4, lanes)),
-            np.empty((4, lanes), dtype=np.int64), np.empty(2 * n_nodes), np.empty((4, lanes)), np.empty(_simd.PARAMS),
-            np.zeros((2 * n_nodes, 4 * lanes)), np.zeros(2))
+    """Work arrays of :func:`_panels` for ``lanes`` columns (the rules' results, kinds and careful
+    components of ``CAREFUL_PANELS`` panels at a time)."""
+    g = CAREFUL_PANELS
+    return (np.empty((4, n_nodes, lanes)), np.empty((4, n_nodes, lanes)), np.empty((4 * lanes * g, 2 * n_nodes)),
+            _q.workspace(4 * lanes * g, 2 * n_nodes, n_nodes, n_jacobi), np.empty((g, 4, lanes)),
+            np.empty((g, 4, lanes), dtype=np.int64), np.empty(2 * n_nodes), np.empty((g, 4, lanes)),
+            np.empty(_simd.PARAMS), np.zeros((2 * n_nodes, 4 * lanes * g)), np.zeros(2))
 
 
 @nb.njit(cache=True)
@@ -777,7 +793,8 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
         if s - first >= tcb.shape[0]:
             tcb, sth, stl, ste = _ring_grow(tcb, sth, stl, ste, first, s)
         slots = tcb.shape[0]
-        r = s % slots
+        mask = slots - 1  # slots is a power of two (_ring_new's 256, doubled by _ring_grow): q % slots
+        r = s & mask
         _hs._step(step_f, state, pars, thi, tlo, last_h, tcb[r], h, limit, ok)
         # steps, which lanes reached tau in this step (their final state), the time left
         done = 0
@@ -831,9 +848,9 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
                     c = qn[j]
                     for g in range(nn):
                         t = lo + q * sub + half * (xn[g] + 1.0)
-                        while q_step < s and t > ste[q_step % slots, j]:
+                        while q_step < s and t > ste[q_step & mask, j]:
                             q_step += 1
-                        rq = q_step % slots
+                        rq = q_step & mask
                         d = _hs._dadd(t, 0.0, -sth[rq, j], -stl[rq, j])[0]
                         # the step's Taylor polynomials at d (six Horner recurrences side by side)
                         x0 = tcb[rq, 0, order, j]
