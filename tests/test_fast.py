@@ -243,15 +243,17 @@ def test_fma_rounds_once():
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), nc=st.integers(1, 16), p=st.sampled_from([0.3, 0.5, 1.0]))
+@given(seed=st.integers(0, 2**32 - 1), nc=st.integers(1, 128), p=st.sampled_from([0.3, 0.5, 1.0]))
 def test_careful_batch_equals_one_at_a_time(seed, nc, p):
     """The careful quadratures of a batch (their zeros refined in lockstep) give each interpolant
     bitwise what it gets alone, whatever the other members: cubics with zeros inside the panel, in
-    its margins, near-tangencies, and none."""
+    its margins, near-tangencies, and none.  (So the kernel may hand it the careful components of
+    several panels at once, fast.CAREFUL_PANELS, without changing an LD: batches up to 128 here;
+    four lanes' 16 panels hold 256 components, about 0.38 of them careful on the benchmark's points.)"""
     rng = np.random.default_rng(seed)
     xn, wn, vinv_t, hinv_t, tx, tw = Q.rules(6, 8, p)
     datas = careful_cubics(rng, xn, nc)
-    ws = Q.workspace(16, 12, 6, 8)
+    ws = Q.workspace(128, 12, 6, 8)
     Q.careful_batch(hinv_t, datas, nc, xn, tx, tw, p, ws)
     alone = [Q.careful(hinv_t, datas[c].copy(), xn, tx, tw, p) for c in range(nc)]
     assert ws[-1][:nc].tolist() == alone
