@@ -377,8 +377,9 @@ M_MAX = 64
 _QROWS = 64
 #: Panels whose careful components go to one call of the careful quadrature (:func:`_panels_sized`):
 #: its results do not depend on which components it is given together, so the LDs do not depend on
-#: this; fewer calls, less of numba's reference counting at each call's entry and exit
-#: (``_careful_simd`` takes 44 ``NRT_incref`` and 66 ``NRT_decref`` calls each time).
+#: this.  Fewer, fuller calls: with the ring's slots found by a mask, 0.93 of the fast mode's time
+#: with one call per panel, the same LDs bit for bit (issue 3, session 22,
+#: ``benchmarks/compare_revisions.py``; 4, 16 and 64 panels: 0.96, 0.93, 0.97 in one run).
 CAREFUL_PANELS = 16
 
 
