@@ -647,13 +647,21 @@ def _segment_now(coefs, c, a, b, ra, rb, dl, dr, tx, tw, p, rule_work, nd, nq, p
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _segment_recorded(coefs, c, a, b, ra, rb, dl, dr, tx, tw, p, rule_work, nd, nq, pieces, mark, values, sums, out,
                       rule_f, npc, total):
-    """:func:`_careful_sized`'s segment [a, b] of interpolant ``c`` recorded (:func:`_segment_pieces`),
-    the record integrated and folded in first (:func:`_fold_pieces`, by ``rule_f``) if it could
-    overflow; returns ``(npc, total)`` (``total`` unchanged, 0)."""
-    if npc > pieces.shape[1] - _SEGMENT_PIECES:
-        _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
-        npc = 0
+    """:func:`_careful_sized`'s segment [a, b] of interpolant ``c`` recorded (:func:`_segment_pieces`;
+    :func:`_careful_sized` has made room for it, :func:`_fold_pieces_now`); returns ``(npc, total)``
+    (``total`` unchanged, 0)."""
     return _segment_pieces(c, a, b, ra, rb, dl, dr, pieces, mark, npc), total
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _fold_pieces_now(rule_f, pieces, coefs, mark, values, npc, sums, out):
+    """:func:`_fold_pieces`, called (not inlined) by :func:`_careful_sized` before a segment could
+    overflow the record of pieces; returns 0, the record's new count.  A call, and outside
+    :func:`_segment_recorded`: inlined into it (until issue 3's session 23), its branch kept
+    numba's reference-count pruning from removing six increfs and decrefs of the record's arrays
+    at every segment (numba's optimised LLVM IR of ``ldpend.fast._careful_simd``)."""
+    _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
+    return 0
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -818,6 +826,8 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
                 rb = _reach(ev, ne, b, True, False) == 0.0
                 dl = _reach(ev, ne, a, True, True)
                 dr = _reach(ev, ne, b, False, True)
+                if npc > pieces.shape[1] - _SEGMENT_PIECES:  # the record could overflow (_segment_now: npc 0)
+                    npc = _fold_pieces_now(rule_f, pieces, coefs, mark, values, npc, sums, out)
                 npc, total = segment_f(coefs, c, a, b, ra, rb, dl, dr, tx, tw, p, rule_work, nd, nq, pieces, mark,
                                        values, sums, out, rule_f, npc, total)
             if b == 1.0:

@@ -780,109 +780,123 @@ def _run_batch_with(panels_f, step_f, y0, pars, order, tau, t_pilot, panel_steps
     ok = np.ones(lanes, dtype=np.bool_)
     nn = xn.size
     nj = tx.shape[1]
-    for s in range(max_steps):
-        for i in range(lanes):
-            limit[i] = rem[i] if (ok[i] and not reached[i]) else 0.0
-            t0h[i] = thi[i]
-            t0l[i] = tlo[i]
-        # the step writes its Taylor coefficients into the ring, which must keep every step of the
-        # oldest open base panel
-        first = s
-        for j in range(lanes):
-            if not fin[j]:
-                first = min(first, pslot[j])
-        if s - first >= tcb.shape[0]:
+    # The step writes its Taylor coefficients into the ring, which must keep every step of the
+    # oldest open base panel.  The steps run in the inner loop until the ring is full; the outer
+    # loop grows it (_ring_grow) and goes on.  (Grown inside the loop over the steps, the ring's
+    # arrays were rebound there, and numba counted their references at every step.)
+    s = 0
+    first = 0
+    grow = False
+    while s < max_steps:
+        if grow:
             tcb, sth, stl, ste = _ring_grow(tcb, sth, stl, ste, first, s)
+            grow = False
         slots = tcb.shape[0]
-        mask = slots - 1  # slots is a power of two (_ring_new's 256, doubled by _ring_grow): q % slots
-        r = s & mask
-        _hs._step(step_f, state, pars, thi, tlo, last_h, tcb[r], h, limit, ok)
-        # steps, which lanes reached tau in this step (their final state), the time left
-        done = 0
-        for i in range(lanes):
-            last[i] = False
-            if ok[i] and not reached[i]:
-                steps[i] += h[i] != 0.0
-                if h[i] == rem[i]:
-                    last[i] = True
-                    reached[i] = True
-                    for v in range(dim):
-                        final[v, i] = state[v, i] * (scales[i] if v >= 4 else 1.0)
-                else:
-                    rem[i] = _hs._dadd(tau, 0.0, -thi[i], -tlo[i])[0]
-            done += reached[i] or not ok[i]
-        for j in range(lanes):
-            sth[r, j] = t0h[j]
-            stl[r, j] = t0l[j]
-            ste[r, j] = t0h[j] + h[j]
-        # the base panels this step completes
-        for j in range(lanes):
-            if fin[j]:
-                continue
-            if not ok[j]:
-                fin[j] = True  # a failed lane: its LD is discarded
-                continue
-            a = t0h[j]
-            b = ste[r, j]
-            hj = h[j]
-            w = widths[j]
-            while True:
-                kk = k[j]
-                lo = kk * w
-                hi = (kk + 1) * w
-                if hj > 0.0:
-                    ov = min(b, hi) - max(a, lo)
-                    if ov > 0.0:
-                        nu[j] += ov / hj
-                if not (b >= hi or last[j]):
-                    break
-                m = min(M_MAX, max(1, math.ceil(nu[j] / split_steps)))
-                sub = w / m
-                half = 0.5 * sub
-                q_step = pslot[j]
-                for q in range(m):
-                    if qn[j] == _QROWS:  # lane j's queue is full: the quadrature of every lane's queue
-                        if with_quadrature:
-                            panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, hx, hw, p, alpha, beta,
-                                     kappa, lam, ld, work, simd_f)
-                        qn[:] = 0
-                    c = qn[j]
-                    for g in range(nn):
-                        t = lo + q * sub + half * (xn[g] + 1.0)
-                        while q_step < s and t > ste[q_step & mask, j]:
-                            q_step += 1
-                        rq = q_step & mask
-                        d = _hs._dadd(t, 0.0, -sth[rq, j], -stl[rq, j])[0]
-                        # the step's Taylor polynomials at d (six Horner recurrences side by side)
-                        x0 = tcb[rq, 0, order, j]
-                        x1 = tcb[rq, 1, order, j]
-                        x2 = tcb[rq, 2, order, j]
-                        x3 = tcb[rq, 3, order, j]
-                        x4 = tcb[rq, 4, order, j]
-                        x5 = tcb[rq, 5, order, j]
-                        for o in range(order - 1, -1, -1):
-                            x0 = _q.fma(x0, d, tcb[rq, 0, o, j])
-                            x1 = _q.fma(x1, d, tcb[rq, 1, o, j])
-                            x2 = _q.fma(x2, d, tcb[rq, 2, o, j])
-                            x3 = _q.fma(x3, d, tcb[rq, 3, o, j])
-                            x4 = _q.fma(x4, d, tcb[rq, 4, o, j])
-                            x5 = _q.fma(x5, d, tcb[rq, 5, o, j])
-                        row = c * nn + g
-                        qst[row, 0, j] = x0
-                        qst[row, 1, j] = x1
-                        qst[row, 2, j] = x2
-                        qst[row, 3, j] = x3
-                        qst[row, 4, j] = x4 * scales[j]
-                        qst[row, 5, j] = x5 * scales[j]
-                    qhalf[c, j] = half
-                    qn[j] = c + 1
-                k[j] = kk + 1
-                nu[j] = 0.0
-                pslot[j] = s
-                if k[j] == n_panels[j]:
-                    fin[j] = True
-                    break
-        if done == lanes:
+        # slots is a power of two (_ring_new's 256, doubled by _ring_grow), so q & mask is q % slots
+        mask = slots - 1
+        while s < max_steps:
+            first = s
+            for j in range(lanes):
+                if not fin[j]:
+                    first = min(first, pslot[j])
+            if s - first >= slots:
+                grow = True
+                break
+            for i in range(lanes):
+                limit[i] = rem[i] if (ok[i] and not reached[i]) else 0.0
+                t0h[i] = thi[i]
+                t0l[i] = tlo[i]
+            r = s & mask
+            _hs._step(step_f, state, pars, thi, tlo, last_h, tcb[r], h, limit, ok)
+            # steps, which lanes reached tau in this step (their final state), the time left
+            done = 0
+            for i in range(lanes):
+                last[i] = False
+                if ok[i] and not reached[i]:
+                    steps[i] += h[i] != 0.0
+                    if h[i] == rem[i]:
+                        last[i] = True
+                        reached[i] = True
+                        for v in range(dim):
+                            final[v, i] = state[v, i] * (scales[i] if v >= 4 else 1.0)
+                    else:
+                        rem[i] = _hs._dadd(tau, 0.0, -thi[i], -tlo[i])[0]
+                done += reached[i] or not ok[i]
+            for j in range(lanes):
+                sth[r, j] = t0h[j]
+                stl[r, j] = t0l[j]
+                ste[r, j] = t0h[j] + h[j]
+            # the base panels this step completes
+            for j in range(lanes):
+                if fin[j]:
+                    continue
+                if not ok[j]:
+                    fin[j] = True  # a failed lane: its LD is discarded
+                    continue
+                a = t0h[j]
+                b = ste[r, j]
+                hj = h[j]
+                w = widths[j]
+                while True:
+                    kk = k[j]
+                    lo = kk * w
+                    hi = (kk + 1) * w
+                    if hj > 0.0:
+                        ov = min(b, hi) - max(a, lo)
+                        if ov > 0.0:
+                            nu[j] += ov / hj
+                    if not (b >= hi or last[j]):
+                        break
+                    m = min(M_MAX, max(1, math.ceil(nu[j] / split_steps)))
+                    sub = w / m
+                    half = 0.5 * sub
+                    q_step = pslot[j]
+                    for q in range(m):
+                        if qn[j] == _QROWS:  # lane j's queue is full: the quadrature of every lane's queue
+                            if with_quadrature:
+                                panels_f(qst, 0, _QROWS, qn, qhalf, nn, nj, xn, wn, hinv, tx, tw, hx, hw, p, alpha,
+                                         beta, kappa, lam, ld, work, simd_f)
+                            qn[:] = 0
+                        c = qn[j]
+                        for g in range(nn):
+                            t = lo + q * sub + half * (xn[g] + 1.0)
+                            while q_step < s and t > ste[q_step & mask, j]:
+                                q_step += 1
+                            rq = q_step & mask
+                            d = _hs._dadd(t, 0.0, -sth[rq, j], -stl[rq, j])[0]
+                            # the step's Taylor polynomials at d (six Horner recurrences side by side)
+                            x0 = tcb[rq, 0, order, j]
+                            x1 = tcb[rq, 1, order, j]
+                            x2 = tcb[rq, 2, order, j]
+                            x3 = tcb[rq, 3, order, j]
+                            x4 = tcb[rq, 4, order, j]
+                            x5 = tcb[rq, 5, order, j]
+                            for o in range(order - 1, -1, -1):
+                                x0 = _q.fma(x0, d, tcb[rq, 0, o, j])
+                                x1 = _q.fma(x1, d, tcb[rq, 1, o, j])
+                                x2 = _q.fma(x2, d, tcb[rq, 2, o, j])
+                                x3 = _q.fma(x3, d, tcb[rq, 3, o, j])
+                                x4 = _q.fma(x4, d, tcb[rq, 4, o, j])
+                                x5 = _q.fma(x5, d, tcb[rq, 5, o, j])
+                            row = c * nn + g
+                            qst[row, 0, j] = x0
+                            qst[row, 1, j] = x1
+                            qst[row, 2, j] = x2
+                            qst[row, 3, j] = x3
+                            qst[row, 4, j] = x4 * scales[j]
+                            qst[row, 5, j] = x5 * scales[j]
+                        qhalf[c, j] = half
+                        qn[j] = c + 1
+                    k[j] = kk + 1
+                    nu[j] = 0.0
+                    pslot[j] = s
+                    if k[j] == n_panels[j]:
+                        fin[j] = True
+                        break
+            s += 1
+            if done == lanes:
+                break
+        if not grow:
             break
     for i in range(lanes):
         if not ok[i]:

@@ -370,6 +370,41 @@ def test_panels_follow_the_step_size(monkeypatch):
     assert abs(coarse / ref - 1) > 1e-7
 
 
+def test_ring_grow_keeps_the_open_steps():
+    """fast._ring_grow doubles the ring of recent Taylor steps and keeps steps ``first <= q < s`` (the
+    oldest open base panel's on), each at slot ``q % slots`` of the new ring."""
+    rng = np.random.default_rng(7)
+    order, lanes = 3, 4
+    tcb, sth, stl, ste = fast._ring_new(8, order, lanes)
+    for a in (tcb, sth, stl, ste):
+        a[...] = rng.standard_normal(a.shape)
+    first, s = 13, 21  # the ring full: s - first == 8 slots
+    new = fast._ring_grow(tcb, sth, stl, ste, first, s)
+    assert [a.shape[0] for a in new] == [16] * 4
+    assert new[0].shape[1:] == (6, order + 1, lanes)
+    for old, grown in zip((tcb, sth, stl, ste), new):
+        for q in range(first, s):
+            np.testing.assert_array_equal(grown[q % 16], old[q % 8])
+
+
+def test_long_base_panels_grow_the_ring(references, monkeypatch):
+    """Base panels of ~400 Taylor steps (fast.PANEL_QUANTUM 1, panel_steps 400) hold more steps than
+    the kernel's ring has slots at first (256), so the ring grows (fast._ring_grow) while they are
+    open; cut into sub-panels of ~6 steps (fast.SPLIT; at most fast.M_MAX = 64 per base panel, so
+    longer ones where the steps are short), the LDs still agree with the converged references:
+    measured 4.2e-9 and 6.1e-7 (issue 3, session 23; 3.7e-11 and 5.4e-10 with the default panels).
+    Node states read from the wrong slots after the ring grew would miss by far more."""
+    monkeypatch.setattr(fast, "PANEL_QUANTUM", 1)
+    monkeypatch.setattr(fast, "SPLIT", 6.0 / 400.0)
+    for pend, s, ref in references:
+        steps, _ = fast.pilot(pend, s, 700.0, 1e-8)
+        per_panel = 700.0 * steps[0] / fast.PILOT_TIME / math.ceil(700.0 * steps[0] / (400.0 * fast.PILOT_TIME))
+        assert per_panel > 300  # mean Taylor steps per base panel: above the ring's 256 slots
+        with fast.quadrature(panel_steps=400.0):
+            ld = L.lagrangian_descriptor(pend, s, mode="fast")[0]
+        assert abs(ld / ref - 1) < 3e-6
+
+
 def test_large_momenta_are_integrated_scaled():
     """The regular orbit of benchmarks/fast_ld.py's HOLDOUT with the largest error at tol 1e-8 until
     issue 3's session 13 (alpha = sigma = 16, |p1| up to 163): integrated in the momenta
