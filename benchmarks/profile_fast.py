@@ -29,6 +29,14 @@ else.  (Callers are not known: numba's code keeps no frame pointers, so ``perf r
 usable call chains; the reference counting, ``NRT_incref``/``NRT_decref``, is one line for all.)
 No test runs this (``perf`` is not a dependency); it is a measurement for the issue notes, made
 in issue 3's session 20.  ``--write`` saves the table to ``benchmarks/results/fast_ld_profile.txt``.
+
+``--lines N`` adds, for the kernel's three compiled functions (:data:`LINE_FUNCTIONS`), the ``N``
+source lines that hold the most samples: the child compiles them again with ``NUMBA_DEBUGINFO=1``
+(in an empty numba cache of its own, a few minutes), saves the object code numba compiled each to
+(what it runs), and each sample's offset in the function is resolved by ``llvm-symbolizer`` on that
+object's DWARF line table (issue 3, session 23).  ``--write`` then saves everything to
+``benchmarks/results/fast_ld_profile_lines.txt`` instead (debug info changes the compiled code a
+little: compare that file's fast/floor with ``fast_ld_profile.txt``'s).
 """
 
 from __future__ import annotations
@@ -67,6 +75,10 @@ GROUPS = [
     ("numba's reference counting (NRT_incref, NRT_decref: called from all of numba's code above)",
      lambda n: n in ("NRT_incref", "NRT_decref")),
 ]
+
+
+#: The functions ``--lines`` resolves by source line (numba's compiled functions, everything inlined into each).
+LINE_FUNCTIONS = ("fast._run_batch_simd", "fast._careful_simd", "fast._panels_simd")
 
 
 def child(rounds, out):
@@ -131,9 +143,19 @@ def child(rounds, out):
             if "x" in fields[1]:
                 lo, hi = (int(x, 16) for x in fields[0].split("-"))
                 maps.append((lo, hi))
+    objects = {}  # --lines: the object code numba compiled each of LINE_FUNCTIONS to (what it loaded and runs)
+    if os.environ.get("NUMBA_DEBUGINFO") == "1":
+        for name in LINE_FUNCTIONS:
+            module_name, attr = name.split(".")
+            for cres in getattr(sys.modules["ldpend." + module_name], attr).overloads.values():
+                path = f"{out}.{name}.o"
+                with open(path, "wb") as fh:
+                    fh.write(cres.library._get_compiled_object())  # numba's private API (numba 0.68)
+                address = cres.library.get_pointer_to_function(cres.fndesc.llvm_func_name)
+                objects[name] = (path, cres.fndesc.llvm_func_name, int(address))
     with open(out, "w") as fh:
         json.dump({"windows": windows, "seconds": sum(b - a for a, b in windows["fast"]), "rounds": rounds,
-                   "symbols": symbols, "maps": sorted(maps),
+                   "symbols": symbols, "maps": sorted(maps), "objects": objects,
                    "header": B.header("")}, fh)
 
 
@@ -192,6 +214,70 @@ def attribute(perf_data, info):
     return counts
 
 
+def by_line(perf_data, info, top):
+    """``--lines``: the fast mode's samples in each of :data:`LINE_FUNCTIONS`, by source line (the
+    innermost, that is the inlined function's own line, and the line of the function it was inlined
+    into, outermost), from the DWARF line tables of the object code numba compiled with debug info;
+    the ``top`` lines of each, as text."""
+    script = subprocess.run(["perf", "script", "-i", perf_data, "-F", "time,ip"], capture_output=True, text=True,
+                            check=True).stdout
+    fast = sorted(tuple(w) for w in info["windows"]["fast"])
+    ips = []
+    for line in script.splitlines():
+        parts = line.split()
+        try:
+            t, ip = float(parts[0].rstrip(":")), int(parts[1], 16)
+        except (ValueError, IndexError):
+            continue
+        k = bisect.bisect_right(fast, (t, float("inf"))) - 1
+        if k >= 0 and t <= fast[k][1]:
+            ips.append(ip)
+    total = len(ips)
+    starts = sorted(a for a, _ in info["symbols"])
+    out = []
+    for name, (path, symbol, address) in info["objects"].items():
+        nxt = starts[bisect.bisect_right(starts, address)] if bisect.bisect_right(starts, address) < len(starts) \
+            else address + SPAN
+        offsets = collections.Counter(ip - address for ip in ips if address <= ip < min(nxt, address + SPAN))
+        # the function's address in the object (numba's code is in one section, .ltext), then each
+        # sampled address's inlining chain (one file:line:column per level, innermost first, a blank
+        # line after each address) from the object's DWARF line table
+        nm = subprocess.run(["nm", path], capture_output=True, text=True, check=True).stdout
+        base = next(int(x.split()[0], 16) for x in nm.splitlines() if len(x.split()) == 3 and x.split()[2] == symbol)
+        resolved = subprocess.run([_symbolizer(), f"--obj={path}", "-i", "--functions=none"], input="".join(
+            f"{base + off:#x}\n" for off in offsets), capture_output=True, text=True, check=True).stdout
+        chains = [block.split("\n") for block in resolved.strip("\n").split("\n\n")]
+        lines = collections.Counter()
+        for off, chain in zip(offsets, chains):
+            chain = chain or ["??:0"]
+            inner = _short(chain[0])
+            outer = _short(chain[-1])
+            lines[(inner, outer)] += offsets[off]
+        n = sum(offsets.values())
+        out.append(f"\n{name}: {n} samples, {100 * n / total:.1f} % of the fast mode's; by source line "
+                   f"(innermost; outermost, where LLVM inlined it; line 0: code without a source line)")
+        for (inner, outer), v in lines.most_common(top):
+            out.append(f"  {100 * v / total:5.1f}%  {inner}" + (f"   (in {outer})" if outer != inner else ""))
+    return ("\nby source line (--lines; the kernels compiled with NUMBA_DEBUGINFO=1): numba's debug info names the "
+            "file of the compiled function for the lines of the functions numba inlined into it too, so a line "
+            "number may be another module's (ldpend._quadrature's, ldpend._heyoka_step's)\n" + "\n".join(out) + "\n")
+
+
+def _symbolizer():
+    """LLVM's ``llvm-symbolizer`` (GNU ``addr2line`` does not read the line tables of numba's ``.ltext``)."""
+    for name in ["llvm-symbolizer"] + [f"llvm-symbolizer-{v}" for v in range(20, 10, -1)]:
+        if shutil.which(name):
+            return name
+    sys.exit("profile_fast.py --lines needs llvm-symbolizer (the llvm package) on the PATH")
+
+
+def _short(location):
+    """``ldpend/_quadrature.py:250`` from llvm-symbolizer's ``/abs/path/ldpend/_quadrature.py:250:1``."""
+    loc = location.rsplit(":", 1)[0] if location.count(":") >= 2 else location
+    i = loc.find("ldpend/")
+    return loc[i:] if i >= 0 else loc
+
+
 def table(counts, floor, info):
     total = sum(counts.values())
     lines = [info["header"].replace("# \n", ""),
@@ -234,6 +320,10 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rounds", type=int, default=5, help="timed runs of the 28 points (default 5)")
     parser.add_argument("--write", action="store_true", help="save the table to benchmarks/results/fast_ld_profile.txt")
+    parser.add_argument("--lines", type=int, default=0, metavar="N",
+                        help="also the N hottest source lines of each of the kernel's compiled functions (compiles "
+                             "them with NUMBA_DEBUGINFO=1 in an empty numba cache, a few minutes; needs nm, "
+                             "llvm-symbolizer)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
@@ -243,16 +333,21 @@ def main():
         sys.exit("profile_fast.py needs Linux perf (the linux-tools package) on the PATH")
     with tempfile.TemporaryDirectory() as tmp:
         data, info_file = os.path.join(tmp, "perf.data"), os.path.join(tmp, "info.json")
+        env = dict(os.environ)
+        if args.lines:  # debug info (line tables) in a cache of its own: the kernels compile again
+            env.update(NUMBA_DEBUGINFO="1", NUMBA_CACHE_DIR=os.path.join(tmp, "numba"))
         subprocess.run(["perf", "record", "-q", "-e", "cpu-clock", "-F", "2000", "-k", "CLOCK_MONOTONIC", "-o", data,
                         "--", sys.executable, __file__, "--rounds", str(args.rounds), "--child", info_file],
-                       check=True)
+                       check=True, env=env)
         with open(info_file) as fh:
             info = json.load(fh)
         counts = attribute(data, info)
         text = table(counts["fast"], counts["floor"], info)
+        if args.lines:
+            text += by_line(data, info, args.lines)
     print(text, end="")
-    if args.write:
-        (RESULTS / "fast_ld_profile.txt").write_text(text)
+    if args.write:  # (with --lines, a file of its own: the kernels compiled with debug info run slower)
+        (RESULTS / ("fast_ld_profile_lines.txt" if args.lines else "fast_ld_profile.txt")).write_text(text)
 
 
 if __name__ == "__main__":
