@@ -398,8 +398,8 @@ def test_long_base_panels_grow_the_ring(references, monkeypatch):
     monkeypatch.setattr(fast, "SPLIT", 6.0 / 400.0)
     for pend, s, ref in references:
         steps, _ = fast.pilot(pend, s, 700.0, 1e-8)
-        per_panel = 700.0 * steps[0] / fast.PILOT_TIME / math.ceil(700.0 * steps[0] / (400.0 * fast.PILOT_TIME))
-        assert per_panel > 300  # mean Taylor steps per base panel: above the ring's 256 slots
+        n_panels, _ = fast._panel_grid(steps, 700.0, fast.PILOT_TIME, 400.0, 1)
+        assert 700.0 * steps[0] / fast.PILOT_TIME / n_panels[0] > 300  # mean steps per base panel: above 256 slots
         with fast.quadrature(panel_steps=400.0):
             ld = L.lagrangian_descriptor(pend, s, mode="fast")[0]
         assert abs(ld / ref - 1) < 3e-6
