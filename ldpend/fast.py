@@ -379,7 +379,8 @@ _QROWS = 64
 #: its results do not depend on which components it is given together, so the LDs do not depend on
 #: this.  Fewer, fuller calls: with the ring's slots found by a mask, 0.93 of the fast mode's time
 #: with one call per panel, the same LDs bit for bit (issue 3, session 22,
-#: ``benchmarks/compare_revisions.py``; 4, 16 and 64 panels: 0.96, 0.93, 0.97 in one run).
+#: ``benchmarks/compare_revisions.py``; 4, 16 and 64 panels: 0.96, 0.93, 0.97 of session 21's time
+#: in one noisier run of whole rounds, before the mask).
 CAREFUL_PANELS = 16
 
 
