@@ -45,6 +45,7 @@ import argparse
 import bisect
 import collections
 import json
+import math
 import os
 import re
 import shutil
@@ -83,7 +84,8 @@ LINE_FUNCTIONS = ("fast._run_batch_simd", "fast._careful_simd", "fast._panels_si
 
 def child(rounds, out):
     """Compile, then time ``rounds`` runs of the cost part's points, each followed by the floor; write the windows,
-    the symbols and the executable mappings to ``out``."""
+    the symbols, the executable mappings and (``NUMBA_DEBUGINFO=1``, ``--lines``) the object code of
+    :data:`LINE_FUNCTIONS` to ``out``."""
     import numba
 
     sys.path.insert(0, str(HERE))
@@ -177,8 +179,9 @@ def _demangle(name):
 
 
 def attribute(perf_data, info):
-    """Samples per symbol (or shared object) in each kind of timed window: ``{"fast": Counter, "floor": Counter}``
-    (one pass over ``perf script``)."""
+    """Samples per symbol (or shared object) in each kind of timed window, ``{"fast": Counter, "floor":
+    Counter}``, and the addresses of the fast mode's samples (for :func:`by_line`); one pass over
+    ``perf script``."""
     spans = sorted((a, b, kind) for kind, windows in info["windows"].items() for a, b in windows)
     symbols = sorted((a, n) for a, n in info["symbols"])
     starts = [a for a, _ in symbols]
@@ -187,6 +190,7 @@ def attribute(perf_data, info):
     script = subprocess.run(["perf", "script", "-i", perf_data, "-F", "time,ip,dso"], capture_output=True,
                             text=True, check=True).stdout
     counts = {kind: collections.Counter() for kind in info["windows"]}
+    fast_ips = []
     for line in script.splitlines():
         parts = line.split()
         if len(parts) < 3:
@@ -200,6 +204,8 @@ def attribute(perf_data, info):
         if k < 0 or t > spans[k][1]:
             continue
         kind = counts[spans[k][2]]
+        if spans[k][2] == "fast":
+            fast_ips.append(ip)
         dso = line[line.rfind("(") + 1:line.rfind(")")]
         i = bisect.bisect_right(starts, ip) - 1
         m = bisect.bisect_right(map_starts, ip) - 1
@@ -211,34 +217,21 @@ def attribute(perf_data, info):
         else:
             base = os.path.basename(dso)
             kind["libsleef" if base.startswith("libsleef") else base] += 1
-    return counts
+    return counts, fast_ips
 
 
-def by_line(perf_data, info, top):
-    """``--lines``: the fast mode's samples in each of :data:`LINE_FUNCTIONS`, by source line (the
-    innermost, that is the inlined function's own line, and the line of the function it was inlined
-    into, outermost), from the DWARF line tables of the object code numba compiled with debug info;
-    the ``top`` lines of each, as text."""
-    script = subprocess.run(["perf", "script", "-i", perf_data, "-F", "time,ip"], capture_output=True, text=True,
-                            check=True).stdout
-    fast = sorted(tuple(w) for w in info["windows"]["fast"])
-    ips = []
-    for line in script.splitlines():
-        parts = line.split()
-        try:
-            t, ip = float(parts[0].rstrip(":")), int(parts[1], 16)
-        except (ValueError, IndexError):
-            continue
-        k = bisect.bisect_right(fast, (t, float("inf"))) - 1
-        if k >= 0 and t <= fast[k][1]:
-            ips.append(ip)
+def by_line(ips, info, top):
+    """``--lines``: the fast mode's samples (``ips``, their addresses, :func:`attribute`) in each of
+    :data:`LINE_FUNCTIONS`, by source line (the innermost, that is the inlined function's own line,
+    and the line of the function it was inlined into, outermost), from the DWARF line tables of the
+    object code numba compiled with debug info; the ``top`` lines of each, as text."""
     total = len(ips)
     starts = sorted(a for a, _ in info["symbols"])
     out = []
     for name, (path, symbol, address) in info["objects"].items():
-        nxt = starts[bisect.bisect_right(starts, address)] if bisect.bisect_right(starts, address) < len(starts) \
-            else address + SPAN
-        offsets = collections.Counter(ip - address for ip in ips if address <= ip < min(nxt, address + SPAN))
+        i = bisect.bisect_right(starts, address)  # the next function starts where this one ends
+        end = min(starts[i] if i < len(starts) else math.inf, address + SPAN)
+        offsets = collections.Counter(ip - address for ip in ips if address <= ip < end)
         # the function's address in the object (numba's code is in one section, .ltext), then each
         # sampled address's inlining chain (one file:line:column per level, innermost first, a blank
         # line after each address) from the object's DWARF line table
@@ -249,7 +242,6 @@ def by_line(perf_data, info, top):
         chains = [block.split("\n") for block in resolved.strip("\n").split("\n\n")]
         lines = collections.Counter()
         for off, chain in zip(offsets, chains):
-            chain = chain or ["??:0"]
             inner = _short(chain[0])
             outer = _short(chain[-1])
             lines[(inner, outer)] += offsets[off]
@@ -341,10 +333,10 @@ def main():
                        check=True, env=env)
         with open(info_file) as fh:
             info = json.load(fh)
-        counts = attribute(data, info)
+        counts, fast_ips = attribute(data, info)
         text = table(counts["fast"], counts["floor"], info)
         if args.lines:
-            text += by_line(data, info, args.lines)
+            text += by_line(fast_ips, info, args.lines)
     print(text, end="")
     if args.write:  # (with --lines, a file of its own: the kernels compiled with debug info run slower)
         (RESULTS / ("fast_ld_profile_lines.txt" if args.lines else "fast_ld_profile.txt")).write_text(text)
