@@ -958,7 +958,7 @@ def _careful_all(minv_t, datas, xn, tx, tw, p, ws, chunk, items, values, simd_f,
     first stages by ``ldpend._simd.careful_start`` on the data transposed into ``datas_t``, (12,
     chunk), the rest by ``careful_given`` with the pieces by ``ldpend._simd.jacobi_pieces``)."""
     constant = xn.size == 6 and datas.shape[1] == 12 and tx.shape[1] == 8
-    params = np.zeros(2)
+    params = np.zeros(3)
     for c0 in range(0, datas.shape[0], chunk):
         nc = min(chunk, datas.shape[0] - c0)
         if simd_f[1] != 0:

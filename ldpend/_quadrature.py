@@ -59,6 +59,20 @@ def fma(typingctx, a, b, c):
     return sig, codegen
 
 
+@intrinsic
+def cttz(typingctx, m):
+    """The number of trailing zero bits of the int64 ``m`` (not 0): LLVM's ``llvm.cttz``, one
+    instruction (``tzcnt``), so that a loop over the set bits of a mask runs once per bit."""
+    sig = types.int64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        i64 = ir.IntType(64)
+        f = builder.module.declare_intrinsic("llvm.cttz", [i64, ir.IntType(1)])
+        return builder.call(f, [args[0], ir.Constant(ir.IntType(1), 1)])
+
+    return sig, codegen
+
+
 #: Width (in panel coordinates, the panel being [-1, 1]) of the margins searched for zeros
 #: outside the panel, and the number of pieces each margin is scanned in.  (0.75 until session 8
 #: of issue 3: 0.5 costs 8 % less quadrature time and moves the LDs of ``benchmarks/fast_ld.py``
@@ -554,16 +568,19 @@ def _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db):
 @nb.njit(cache=True)
 def workspace(n_calls, n_data, n_nodes, n_jacobi):
     """Work arrays for :func:`careful_batch` with up to ``n_calls`` interpolants of ``n_data``
-    coefficients on ``n_nodes`` nodes (rules of ``n_jacobi`` nodes): ``(coefs, work, ev, items,
-    n_items, fw, iw, rule_work, scan, flagged, pieces, mark, values, sums, out)``; the results are
-    in ``out[:nc]`` (``pieces`` to ``sums``: the record of :func:`_segment_pieces`)."""
+    coefficients on ``n_nodes`` nodes (rules of ``n_jacobi`` nodes): ``(coefs, scan, ev, items,
+    n_items, fw, iw, rule_work, sx, pieces, mark, values, sums, out)``; the results are in
+    ``out[:nc]`` (``pieces`` to ``sums``: the record of :func:`_segment_pieces`).  ``scan[:, c]``:
+    interpolant c's scan (:func:`_start`: P at the scan points ``sx``, then P' there, then the mask
+    of the scan intervals that may hold an item), a column per interpolant, ``n_calls`` rounded
+    up to 4 of them (:func:`ldpend._simd.careful_start` writes four at a time)."""
     n_pts = n_nodes + 2 + 2 * N_MARGIN
     # a scan interval gives two items at most (split by _hidden_pair), each item one task and
     # two more for a minimum that crosses zero, and two events
     n_tasks = n_calls * 6 * n_pts
     n_pieces = (_SEGMENT_PIECES + 32 * n_calls + 3) // 4 * 4  # (the compiled rules run 4 at a time)
     return (np.empty((n_calls, n_data)),
-            np.empty((1 + 2 * n_calls, 2 * N_MARGIN + 2)),
+            np.zeros((2 * n_pts + 1, (n_calls + 3) // 4 * 4)),
             np.empty((2, 4 * n_pts)),
             np.empty((n_calls, 2 * n_pts), dtype=np.int64),
             np.empty(n_calls, dtype=np.int64),
@@ -572,8 +589,7 @@ def workspace(n_calls, n_data, n_nodes, n_jacobi):
             # 16 columns or more: with 8 the quadrature kernel ran ~10 % slower on batches of the
             # benchmark's points (a one-off measurement, recorded in issue 3's notes; cause not found)
             np.empty((2, max(16, n_jacobi))),
-            np.empty((3, n_pts)),
-            np.empty(n_pts, dtype=np.int64),
+            np.empty(n_pts),
             np.zeros((4, n_pieces)), np.zeros(n_pieces, dtype=np.int64), np.empty(n_pieces), np.zeros(4),
             np.empty(n_calls))
 
@@ -592,9 +608,9 @@ def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def careful_given(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, rule_f):
-    """:func:`_careful_sized` with its first two stages already done: ``ws``' ``coefs[:nc]`` and the
-    margins' rows of ``work`` (``work[1 + 2c]``, ``work[2 + 2c]``: P and P' at the scan points of
-    the margins) hold what it would compute (:func:`ldpend._simd.careful_start`, the same values
+    """:func:`_careful_sized` with its first stages already done: ``ws``' ``coefs[:nc]`` and
+    ``scan[:, :nc]`` (P and P' at the scan points, the mask of the intervals that may hold an item:
+    :func:`_start`) hold what it would compute (:func:`ldpend._simd.careful_start`, the same values
     bit for bit, four components at a time in SIMD registers).  ``rule_f``: the address of
     :func:`ldpend._simd.jacobi_pieces`' function for these rules (``tx``, ``tw``, ``p``; not 0),
     which integrates the pieces four at a time (:func:`_fold_pieces`)."""
@@ -602,11 +618,18 @@ def careful_given(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, rule_f):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _start(minv_t, datas, nc, coefs, work, nd, nm):
+def _start(minv_t, datas, nc, coefs, scan, sx, n, nd):
     """:func:`_careful_sized`'s first stages: the monomial coefficients ``coefs[c] = datas[c] @
-    minv_t`` and P, P' at the ``2 nm`` margin points ``work[0, :2 nm]`` (rows ``1 + 2c``, ``2 + 2c``),
-    by Horner passes over all of them at once (the operations of horner and horner_d in the same
-    order, so the values are the same bits)."""
+    minv_t`` and each interpolant's scan, ``scan[:, c]`` (``n_pts`` scan points ``sx``): P at the
+    scan points (rows ``q < n_pts``: by Horner at the margins' points, the data at the nodes), P'
+    there (rows ``n_pts + q``: by Horner at the margins, at the nodes the data (Hermite) or
+    Horner), and in row ``2 n_pts`` the mask of the scan intervals that may hold an item (bit q
+    for [sx[q - 1], sx[q]]: :func:`_scan_item_possible` or :func:`_s_shape_possible`, both
+    without branches, true on few intervals; on the others :func:`_careful_sized` has nothing to
+    do), as an exact double."""
+    n_pts = n + 2 + 2 * N_MARGIN
+    nm = N_MARGIN + 1
+    hermite = nd == 2 * n
     for c in range(nc):
         for k in range(nd):
             coefs[c, k] = 0.0
@@ -615,23 +638,33 @@ def _start(minv_t, datas, nc, coefs, work, nd, nm):
             for k in range(nd):
                 coefs[c, k] = fma(minv_t[m, k], dm, coefs[c, k])
     for c in range(nc):
-        rp = 1 + 2 * c
-        rd = 2 + 2 * c
-        for q in range(2 * nm):
-            work[rp, q] = coefs[c, nd - 1]
-            work[rd, q] = (nd - 1) * coefs[c, nd - 1]
-        for k in range(nd - 2, -1, -1):
-            cc = coefs[c, k]
-            for q in range(2 * nm):
-                work[rp, q] = fma(work[rp, q], work[0, q], cc)
-        for k in range(nd - 2, 0, -1):
-            cc = k * coefs[c, k]
-            for q in range(2 * nm):
-                work[rd, q] = fma(work[rd, q], work[0, q], cc)
+        for q in range(n_pts):
+            if q < nm or q > N_MARGIN + n:  # a margin's point
+                x = sx[q]
+                f = coefs[c, nd - 1]
+                d = (nd - 1) * coefs[c, nd - 1]
+                for k in range(nd - 2, -1, -1):
+                    f = fma(f, x, coefs[c, k])
+                for k in range(nd - 2, 0, -1):
+                    d = fma(d, x, k * coefs[c, k])
+            else:  # a node: P and (Hermite data) P' are given
+                f = datas[c, q - nm]
+                d = datas[c, n + q - nm] if hermite else horner_d(coefs[c], sx[q], nd)
+            scan[q, c] = f
+            scan[n_pts + q, c] = d
+        mask = 0
+        for q in range(1, n_pts):
+            fa = scan[q - 1, c]
+            da = scan[n_pts + q - 1, c]
+            fb = scan[q, c]
+            db = scan[n_pts + q, c]
+            flag = _scan_item_possible(fa, da, fb, db) | _s_shape_possible(fa, da, fb, db, sx[q] - sx[q - 1])
+            mask += np.int64(flag) << q
+        scan[2 * n_pts, c] = mask
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def _start_given(minv_t, datas, nc, coefs, work, nd, nm):
+def _start_given(minv_t, datas, nc, coefs, scan, sx, n, nd):
     """:func:`_start` for :func:`careful_given`: nothing, its results are given."""
     return
 
@@ -691,7 +724,7 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
     13 % less time in issue 3, session 11 (``ldpend.fast._panels_6_8``; the ``fast_generic`` column of
     ``benchmarks/fast_ld.py --part cost``).
 
-    ``start_f``: :func:`_start` (the coefficients and the margins' values) or :func:`_start_given`
+    ``start_f``: :func:`_start` (the coefficients and the scans) or :func:`_start_given`
     (they are given, :func:`careful_given`); ``segment_f``: :func:`_segment_now` (each segment
     integrated as it comes) or :func:`_segment_recorded` (the pieces recorded and integrated by
     ``rule_f``, :func:`_fold_pieces`).  Functions passed at compile time, so that each inlined copy
@@ -699,64 +732,32 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
     call compiled for 197 s in issue 3's session 18, 67 s since session 19,
     ``benchmarks/first_use.py``).
     """
-    coefs, work, ev, items, n_items, fw, iw, rule_work, scan, flagged, pieces, mark, values, sums, out = ws
-    sx = scan[0]
-    sf = scan[1]
-    sd = scan[2]
-    hermite = nd == 2 * n
+    coefs, scan, ev, items, n_items, fw, iw, rule_work, sx, pieces, mark, values, sums, out = ws
     n_pts = n + 2 + 2 * N_MARGIN
-    # P and P' at the 2 (N_MARGIN + 1) margin points (row 0: x; rows 1 + 2c, 2 + 2c: P_c, P_c',
-    # _start); at the nodes they are the data (Hermite).
-    nm = N_MARGIN + 1
-    for q in range(nm):
-        work[0, q] = _scan_point(xn, q)
-        work[0, nm + q] = _scan_point(xn, N_MARGIN + n + 1 + q)
-    start_f(minv_t, datas, nc, coefs, work, nd, nm)
+    for q in range(n_pts):
+        sx[q] = _scan_point(xn, q)
+    # the coefficients and the scans: P and P' at the scan points, and which intervals between them
+    # may hold an item (start_f: _start, or given)
+    start_f(minv_t, datas, nc, coefs, scan, sx, n, nd)
     # The scan: each interval between scan points (split in two where _hidden_pair finds an
     # S-shape) gives at most one item, in order: a zero at its left end (a _KNOWN task), a
     # bracketed zero of P (a _ZERO task), or a minimum of |P| (a _DZERO task, listed as item
-    # -1 - m, m its number; fw's _M* rows keep its ends): see _scan_step.
+    # -1 - m, m its number; fw's _M* rows keep its ends): see _scan_step.  Only the intervals of
+    # the scan's mask run (on the others both _hidden_pair and _scan_step do nothing), in order.
     nt = 0
     n_min = 0
     for c in range(nc):
-        rp = 1 + 2 * c
-        rd = 2 + 2 * c
         ni = 0
-        # the scan points (x, P, P') of this interpolant, then the intervals that may hold an
-        # item: _s_shape_possible (_hidden_pair's first test) and _scan_item_possible (where
-        # _scan_step records one), both without branches, are true on few of them; on the others
-        # both functions do nothing, so only the flagged ones run
-        for q in range(n_pts):
-            if q < nm:
-                sx[q] = work[0, q]
-                sf[q] = work[rp, q]
-                sd[q] = work[rd, q]
-            elif q <= N_MARGIN + n:  # a node: P and (Hermite data) P' are given
-                sx[q] = xn[q - nm]
-                sf[q] = datas[c, q - nm]
-                sd[q] = datas[c, n + q - nm] if hermite else horner_d(coefs[c], xn[q - nm], nd)
-            else:
-                r = q - n
-                sx[q] = work[0, r]
-                sf[q] = work[rp, r]
-                sd[q] = work[rd, r]
-        nflag = 0
-        for q in range(1, n_pts):
-            fa = sf[q - 1]
-            da = sd[q - 1]
-            fb = sf[q]
-            db = sd[q]
-            flag = _scan_item_possible(fa, da, fb, db) | _s_shape_possible(fa, da, fb, db, sx[q] - sx[q - 1])
-            flagged[nflag] = q
-            nflag += 1 if flag else 0
-        for u in range(nflag):
-            q = flagged[u]
+        mask = np.int64(scan[2 * n_pts, c])
+        while mask != 0:
+            q = cttz(mask)
+            mask &= mask - 1
             xa = sx[q - 1]
-            fa = sf[q - 1]
-            da = sd[q - 1]
+            fa = scan[q - 1, c]
+            da = scan[n_pts + q - 1, c]
             xb = sx[q]
-            fb = sf[q]
-            db = sd[q]
+            fb = scan[q, c]
+            db = scan[n_pts + q, c]
             xm = _hidden_pair(xa, fa, da, xb, fb, db)
             if xm == xm:  # (not NaN) an S-shape between the scan points: first [xa, xm]
                 fm = horner(coefs[c], xm, nd)
@@ -767,8 +768,8 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
                 da = dm
             ni, nt, n_min = _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db)
         xa = sx[n_pts - 1]
-        fa = sf[n_pts - 1]
-        da = sd[n_pts - 1]
+        fa = scan[n_pts - 1, c]
+        da = scan[2 * n_pts - 1, c]
         if fa == 0.0:  # a zero at the last scan point (_scan_step's first case)
             ni, nt, n_min = _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xa, fa, da)
         n_items[c] = ni

@@ -13,8 +13,8 @@ llvmlite (numba's own LLVM binding) for this CPU:
   kernel queues the node states).  Both rules are computed for every component and the one the
   routing test picks is kept by a select, without a branch.
 * :func:`careful_start`: the careful quadrature's first stages (:func:`ldpend._quadrature.careful_sized`:
-  the interpolant's coefficients, P and P' at the scan points of the margins), four components
-  side by side.
+  the interpolant's coefficients, P and P' at the scan points, which intervals between them may
+  hold a zero or a minimum), four components side by side.
 * :func:`jacobi_pieces`: the Gauss--Jacobi rules on the pieces into which the careful quadrature
   cuts a panel (:func:`ldpend._quadrature._rule`), four pieces side by side, each with its own
   interpolant and rule (:func:`ldpend._quadrature._segment_pieces` records them,
@@ -276,27 +276,35 @@ def _transpose(b, rows):
             b.shuffle_vector(t1, t3, mask(0, 1, 4, 5)), b.shuffle_vector(t1, t3, mask(2, 3, 6, 7))]
 
 
-def _careful_body(minv_t, xs):
-    """The IR body of :func:`careful_start` (see there) for the matrix ``minv_t`` and scan points ``xs``."""
+def _careful_body(minv_t, sx, n):
+    """The IR body of :func:`careful_start` (see there) for the matrix ``minv_t``, the scan points
+    ``sx`` and ``n`` nodes."""
     nd = minv_t.shape[0]
+    n_pts = len(sx)
+    nm = (n_pts - n) // 2  # the scan points of each margin
 
     def body(b, g, pointers, doubles, t):
         if g is None:
             t.setup["row"] = b.fptosi(doubles[0], t.n.type)
+            t.setup["scan_row"] = b.fptosi(doubles[1], t.n.type)
             return
-        datas_t, coefs, work = pointers
+        datas_t, coefs, scan = pointers
         c = t.const
         row = t.setup["row"]
         dm = [b.load(t.vec(datas_t, b.add(b.mul(t.i64(m), row), g)), align=8) for m in range(nd)]
-        coef = [c(0.0)] * nd  # ldpend._quadrature.careful_sized's coefficients, its operations in its order
+        coef = [c(0.0)] * nd  # ldpend._quadrature._start's coefficients, its operations in its order
         for m in range(nd):
             coef = [b.call(t.fma, [c(minv_t[m, k]), dm[m], coef[k]]) for k in range(nd)]
         for k0 in range(0, nd, 4):
             for lane, v in enumerate(_transpose(b, coef[k0:k0 + 4])):
                 b.store(v, t.vec(coefs, b.add(b.mul(b.add(g, t.i64(lane)), t.i64(nd)), t.i64(k0))), align=8)
         values, slopes = [], []
-        for x in xs:  # P and P' at the margins' scan points, Horner as careful_sized
-            vx = c(x)
+        for q, x in enumerate(sx):
+            if nm <= q < nm + n:  # a node: the data
+                values.append(dm[q - nm])
+                slopes.append(dm[n + q - nm])
+                continue
+            vx = c(x)  # a margin's point: P and P' by Horner, as _start
             f = coef[nd - 1]
             for k in range(nd - 2, -1, -1):
                 f = b.call(t.fma, [f, vx, coef[k]])
@@ -305,39 +313,51 @@ def _careful_body(minv_t, xs):
                 d = b.call(t.fma, [d, vx, b.fmul(c(k), coef[k])])
             values.append(f)
             slopes.append(d)
-        for lane, (f, d) in enumerate(zip(_transpose(b, values), _transpose(b, slopes))):
-            r = b.add(g, t.i64(lane))
-            b.store(f, t.vec(work, b.mul(b.add(b.mul(r, t.i64(2)), t.i64(1)), t.i64(4))), align=8)
-            b.store(d, t.vec(work, b.mul(b.add(b.mul(r, t.i64(2)), t.i64(2)), t.i64(4))), align=8)
+        zero = c(0.0)
+        mask = zero
+        for q in range(1, n_pts):  # _start's mask: _scan_item_possible | _s_shape_possible
+            fa, da, fb, db = values[q - 1], slopes[q - 1], values[q], slopes[q]
+            pa, qa, pb, qb = (b.fcmp_ordered(">", v, zero) for v in (fa, da, fb, db))
+            fb_nz, da_nz, db_nz = (b.fcmp_unordered("!=", v, zero) for v in (fb, da, db))
+            item = b.or_(b.or_(b.fcmp_ordered("==", fa, zero), b.and_(fb_nz, b.xor(pa, pb))),
+                         b.and_(b.and_(b.and_(b.and_(fb_nz, da_nz), db_nz), b.xor(qa, qb)), b.xor(qa, pa)))
+            h = c(sx[q] - sx[q - 1])
+            ch = b.fsub(b.fmul(c(6.0), b.fsub(fb, fa)), b.fmul(b.fmul(c(3.0), b.fadd(da, db)), h))
+            s_shape = b.and_(b.and_(b.fcmp_ordered(">", b.fmul(da, db), zero), b.fcmp_ordered("<", b.fmul(ch, da), zero)),
+                             b.fcmp_ordered("<", b.fmul(b.call(t.fabs, [b.fsub(db, da)]), h), b.call(t.fabs, [ch])))
+            mask = b.fadd(mask, b.select(b.or_(item, s_shape), c(float(2 ** q)), zero))
+        scan_row = t.setup["scan_row"]
+        for r, v in enumerate(values + slopes + [mask]):
+            b.store(v, t.vec(scan, b.add(b.mul(t.i64(r), scan_row), g)), align=8)
 
     return body
 
 
 def careful_start(minv_t, xn):
-    r"""The address of a compiled function that does the first two stages of the careful
-    quadrature (:func:`ldpend._quadrature.careful_sized`) for four components at a time, or 0
-    where there is none (``minv_t`` not 12 x 12, i.e. not the Hermite interpolant on 6 nodes, or
-    llvmlite failed).
+    r"""The address of a compiled function that does the first stages of the careful quadrature
+    (:func:`ldpend._quadrature.careful_sized`, its :func:`ldpend._quadrature._start`) for four
+    components at a time, or 0 where there is none (``minv_t`` not 12 x 12, i.e. not the Hermite
+    interpolant on 6 nodes, or llvmlite failed).
 
-    The function is ``void f(datas_t, coefs, work, params)``, ``params = [nc, stride]``: from the
-    node data of components ``c < nc`` laid out as ``datas_t[datum, c]`` (row length ``stride``, at
-    least ``nc`` rounded up to 4), the interpolant's monomial coefficients
+    The function is ``void f(datas_t, coefs, scan, params)``, ``params = [nc, stride, scan_stride]``:
+    from the node data of components ``c < nc`` laid out as ``datas_t[datum, c]`` (row length
+    ``stride``, at least ``nc`` rounded up to 4), the interpolant's monomial coefficients
     ``coefs[c, k] = sum_m minv_t[m, k] datas[c, m]`` (in that order of m, by fused multiply-adds)
-    and P and P' at the four scan points of the margins, ``work[1 + 2c, :]`` and ``work[2 + 2c, :]``
-    (Horner, as there): the same values bit for bit, the components side by side in a register
-    (``coefs`` and ``work`` of :func:`ldpend._quadrature.workspace`; the rows up to ``nc`` rounded up
-    to 4 are written).  Compiled once per process and matrix."""
+    and its scan ``scan[:, c]`` (row length ``scan_stride``): P and P' at the scan points (by Horner
+    at the margins' four, as there; the data at the nodes) and the mask of the scan intervals that
+    may hold an item (the flags' comparisons and arithmetic as there): the same values bit for bit,
+    the components side by side in a register (``coefs`` and ``scan`` of
+    :func:`ldpend._quadrature.workspace`; the columns up to ``nc`` rounded up to 4 are written).
+    Compiled once per process and matrix."""
     from . import _quadrature as _q
 
     minv_t, xn = np.asarray(minv_t, dtype=np.float64), np.asarray(xn, dtype=np.float64)
     if minv_t.shape != (12, 12) or xn.size != 6 or _q.N_MARGIN != 1:
         return 0
     n = xn.size
-    nm = _q.N_MARGIN + 1
-    xs = [float(_q._scan_point(xn, q)) for q in range(nm)]
-    xs += [float(_q._scan_point(xn, _q.N_MARGIN + n + 1 + q)) for q in range(nm)]
-    return _cached(("careful", minv_t.tobytes(), np.array(xs).tobytes()),
-                   lambda: compile_loop("careful_start", 3, 1, _careful_body(minv_t, xs)))
+    sx = [float(_q._scan_point(xn, q)) for q in range(n + 2 + 2 * _q.N_MARGIN)]
+    return _cached(("careful", minv_t.tobytes(), np.array(sx).tobytes()),
+                   lambda: compile_loop("careful_start", 3, 2, _careful_body(minv_t, sx, n)))
 
 
 def _pieces_body(tx, tw, nd):

@@ -506,6 +506,7 @@ def _careful_simd(hinv, datas, nc, xn, tx, tw, p, ws, n_nodes, n_jacobi, datas_t
             datas_t[m, c] = datas[c, m]
     params_c[0] = nc
     params_c[1] = datas_t.shape[1]
+    params_c[2] = ws[1].shape[1]
     _hs._call4(simd_f[1], datas_t.ctypes.data, ws[0].ctypes.data, ws[1].ctypes.data, params_c.ctypes.data)
     _q.careful_given(hinv, datas, nc, xn, tx, tw, p, ws, 6, 12, 8, simd_f[2])
 
@@ -594,7 +595,7 @@ def _panel_work(lanes, n_nodes, n_jacobi):
     return (np.empty((4, n_nodes, lanes)), np.empty((4, n_nodes, lanes)), np.empty((4 * lanes * g, 2 * n_nodes)),
             _q.workspace(4 * lanes * g, 2 * n_nodes, n_nodes, n_jacobi), np.empty((g, 4, lanes)),
             np.empty((g, 4, lanes), dtype=np.int64), np.empty(2 * n_nodes), np.empty((g, 4, lanes)),
-            np.empty(_simd.PARAMS), np.zeros((2 * n_nodes, 4 * lanes * g)), np.zeros(2))
+            np.empty(_simd.PARAMS), np.zeros((2 * n_nodes, 4 * lanes * g)), np.zeros(3))
 
 
 @nb.njit(cache=True)

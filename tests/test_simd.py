@@ -120,11 +120,11 @@ def test_only_the_default_rules_are_built():
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), nc=st.integers(1, 16), p=st.sampled_from([0.3, 0.5, 1.0]))
 def test_careful_start_is_the_careful_quadratures(seed, nc, p):
-    """``_simd.careful_start``'s coefficients and margin values of P and P' equal those that
-    ``_quadrature.careful_sized`` computes for itself, bit for bit, and ``careful_given`` on them
-    gives its integrals with ``_simd.jacobi_pieces`` (cubics with zeros inside the panel, in its
-    margins, near-tangencies, and none, as in tests/test_fast.py; every batch size up to a
-    workspace's 16)."""
+    """``_simd.careful_start``'s coefficients and scans (P and P' at the scan points, the masks of
+    the intervals that may hold an item) equal those that ``_quadrature.careful_sized`` computes
+    for itself, bit for bit, and ``careful_given`` on them gives its integrals with
+    ``_simd.jacobi_pieces`` (cubics with zeros inside the panel, in its margins, near-tangencies,
+    and none, as in tests/test_fast.py; every batch size up to a workspace's 16)."""
     rng = np.random.default_rng(seed)
     xn, wn, vinv_t, hinv_t, tx, tw = Q.rules(6, 8, p)
     datas = careful_cubics(rng, xn, nc)
@@ -136,20 +136,21 @@ def test_careful_start_is_the_careful_quadratures(seed, nc, p):
     ws2 = Q.workspace(16, 12, 6, 8)
     datas_t = np.zeros((12, 16))
     datas_t[:, :nc] = datas.T
-    params = np.array([nc, 16.0])
+    params = np.array([nc, 16.0, ws2[1].shape[1]])
     ctypes.CFUNCTYPE(None, *[ctypes.c_void_p] * 4)(address)(datas_t.ctypes.data, ws2[0].ctypes.data,
                                                           ws2[1].ctypes.data, params.ctypes.data)
     np.testing.assert_array_equal(ws2[0][:nc], ws[0][:nc])
-    np.testing.assert_array_equal(ws2[1][1:1 + 2 * nc], ws[1][1:1 + 2 * nc])
+    # the scans: P and P' at the scan points, and the masks of the intervals that may hold an item
+    np.testing.assert_array_equal(ws2[1][:, :nc], ws[1][:, :nc])
     # careful_given on them, with the pieces integrated by _simd.jacobi_pieces (p = 1/2 only, as the
     # kernel takes them), in one call or cut into several (a record of 7 columns more than a segment
     # can need: folded every few pieces)
     rule_f = _simd.jacobi_pieces(tx, tw, p, 12)
     assert (rule_f != 0) == (p == 0.5)
     if rule_f:
-        for n_rows in (ws2[10].shape[1], Q._SEGMENT_PIECES + 7):
+        for n_rows in (ws2[9].shape[1], Q._SEGMENT_PIECES + 7):
             ws3 = list(ws2)
-            ws3[10:13] = [np.zeros((4, n_rows)), np.zeros(n_rows, dtype=np.int64), np.empty(n_rows)]
+            ws3[9:12] = [np.zeros((4, n_rows)), np.zeros(n_rows, dtype=np.int64), np.empty(n_rows)]
             ws3[-1] = np.full(16, np.nan)
             Q.careful_given(hinv_t, datas, nc, xn, tx, tw, p, tuple(ws3), 6, 12, 8, rule_f)
             np.testing.assert_array_equal(ws3[-1][:nc], ws[-1][:nc])
