@@ -566,8 +566,8 @@ def part_cost():
                  f"paper/fast_careful {tot.paper_ms / tot.fast_careful_ms:.2f}x; the {len(digits['fast'])} LDs move by "
                  f"at most {hermite_moved:.2g} (relative)\n")
     lines.append(f"the quadrature's SIMD parts (ldpend._simd, LLVM IR: the fields at the nodes, the choice of rule and "
-                 f"the plain and Hermite rules of four lanes at a time; the careful quadrature's coefficients, margin "
-                 f"values and Gauss-Jacobi pieces four at a time; fast_numba: numba's code instead, "
+                 f"the plain and Hermite rules of four lanes at a time; the careful quadrature's coefficients, scans "
+                 f"and Gauss-Jacobi pieces four at a time; fast_numba: numba's code instead, "
                  f"fast.simd(False), as before session 18): fast/fast_numba {tot.fast_ms / tot.fast_numba_ms:.3f}x, "
                  f"the same {len(digits['fast'])} LDs bit for bit (asserted); paper/fast_numba "
                  f"{tot.paper_ms / tot.fast_numba_ms:.2f}x, fast_numba/floor "

@@ -71,7 +71,7 @@ GROUPS = [
      lambda n: n.startswith("fast._careful") or n.startswith("_quadrature.")),
     ("SIMD: fields at the nodes, choice of rule, plain and Hermite rules (_simd.panel_rules)",
      lambda n: n == "simd panel_rules"),
-    ("SIMD: careful start (coefficients, margin values) and Gauss-Jacobi pieces",
+    ("SIMD: careful start (coefficients, scans) and Gauss-Jacobi pieces",
      lambda n: n in ("simd careful_start", "simd jacobi_pieces")),
     ("numba's reference counting (NRT_incref, NRT_decref: called from all of numba's code above)",
      lambda n: n in ("NRT_incref", "NRT_decref")),

@@ -35,7 +35,7 @@ square-root cusps of the integrand then cost steps and accuracy.  Here (``mode="
    rules that carry the :math:`|t - t_0|^p` cusp (any :math:`0 < p \le 1`).
 4. **Four at a time**: at the default resolution the fields at the nodes, the choice of rule, the
    plain and Hermite rules (four lanes per register) and the careful quadrature's coefficients,
-   margin values and Gauss--Jacobi pieces (four components or pieces per register) run as LLVM IR
+   scans and Gauss--Jacobi pieces (four components or pieces per register) run as LLVM IR
    written for SIMD (:mod:`ldpend._simd`, issue 3's session 18), the same values bit for bit as
    numba's code, which :func:`simd` switches back to.  Each path is a kernel of its own
    (:func:`_kernel_for`: :func:`_run_batch_simd`, :func:`_run_batch_6_8`, :func:`_run_batch`),
@@ -538,8 +538,9 @@ def _panels_sized(st, k0, k1, n_panels, halves, n_nodes, n_jacobi, xn, wn, hinv,
     ``simd_f[0]``, :func:`ldpend._simd.panel_rules`' function for these rules (``lanes`` a multiple
     of 4), which computes the fields at the nodes, the routing test and the plain and Hermite rules
     of four lanes at a time in SIMD registers; ``simd_f[1]``, :func:`ldpend._simd.careful_start`'s,
-    which computes the careful quadrature's coefficients and margin values of four components at a
-    time (:func:`ldpend._quadrature.careful_given` does the rest, with ``simd_f[2]``,
+    which computes the careful quadrature's coefficients and scans (P and P' at the scan points,
+    which intervals may hold an item) of four components at a time
+    (:func:`ldpend._quadrature.careful_given` does the rest, with ``simd_f[2]``,
     :func:`ldpend._simd.jacobi_pieces`' function, integrating its pieces four at a time).  The same
     values bit for bit either way; the data copies, the rest of the careful quadrature and the sums
     stay here.
