@@ -3,13 +3,20 @@ fast-mode call, in a fresh process, with numba's disk cache empty (cold) and the
 
 Usage:  python benchmarks/first_use.py
 Each measurement runs in a subprocess with ``NUMBA_CACHE_DIR`` set to a temporary directory (empty
-for the cold run, the cold run's for the warm one).  No time is asserted: this script only prints.
+for the cold run, the cold run's for the warm one).  No time is asserted: this script prints and
+writes ``benchmarks/results/first_use.txt``, whose header names the CPU.
 """
 
 import os
 import subprocess
 import sys
 import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+import fast_ld as B  # noqa: E402
 
 CHILD = r"""
 import time
@@ -27,11 +34,17 @@ print(f"import + chaos_indicators + sali {t1 - t0:.1f} s, then a fast-mode call 
 
 
 def main():
+    text = B.header("First use: a fresh process, numba's disk cache empty (cold), then filled (warm)")
+    print(text, end="", flush=True)
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for label in ("cold (empty numba cache)", "warm (the cache just written)"):
             out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, check=True)
-            print(f"{label}: {out.stdout.strip()}", flush=True)
+            line = f"{label}: {out.stdout.strip()}\n"
+            print(line, end="", flush=True)
+            text += line
+    B.RESULTS.mkdir(exist_ok=True)
+    (B.RESULTS / "first_use.txt").write_text(text)
 
 
 if __name__ == "__main__":
