@@ -1422,10 +1422,11 @@ def part_budget():
                  f"{n_jacobi}-node Jacobi rules; states at the nodes by heyoka's propagate_grid\n")
     n_herm = hf.shape[2]
     herm_s = min(_hermite_seconds(hf, hd, n_nodes, hx, hw, 0.5, hv, 512)[0] for _ in range(3))
+    herm_ms = 1e3 * herm_s / n_points
     lines.append(f"components of the field on panels: {total}; plain rule (min|f| >= {fast.KAPPA} max|f| on the "
                  f"nodes) {plain} ({100 * plain / total:.1f} %); the Hermite rule (no sign change, min|f| >= "
                  f"{fast.KAPPA_HERMITE} max|f|; fast._hermite_rule) {n_herm} ({100 * n_herm / total:.1f} %), "
-                 f"{1e9 * herm_s / max(1, n_herm):.0f} ns each, {1e3 * herm_s / n_points:.2f} ms per point; "
+                 f"{1e9 * herm_s / max(1, n_herm):.0f} ns each, {herm_ms:.2f} ms per point; "
                  f"careful quadrature {len(datas)} ({100 * len(datas) / total:.1f} %)\n")
     lines.append(f"{'careful component':48s} {'count':>8s} {'share':>7s} {'ns each':>8s} {'ms/point':>9s} "
                  f"{'numba ns':>9s} {'numba ms':>9s}\n")
@@ -1561,6 +1562,12 @@ def part_budget():
                  f"beside the bare flow is {fast_ms - floor_ms:.2f} ms, of which {fast_ms - floor_ms - sign_ms:.2f} besides "
                  f"the sign changes' careful quadrature; with that quadrature twice as fast, the rest would have to fit in "
                  f"{0.5 * floor_ms - 0.5 * sign_ms:.2f} ms for the target\n")
+    lines.append(f"the fast mode's time less the rules' times above (each timed alone, so an estimate of what the "
+                 f"kernel would take if that work cost nothing): without the careful quadrature of the sign changes "
+                 f"fast/floor {(fast_ms - sign_ms) / floor_ms:.2f}, without all of the careful quadrature "
+                 f"{(fast_ms - careful_ms) / floor_ms:.2f}, without it and the Hermite rule "
+                 f"{(fast_ms - careful_ms - herm_ms) / floor_ms:.2f} (the target: 1.5; the Hermite rule timed by "
+                 f"numba's code, not as the kernel computes it, within its SIMD panel rules)\n")
     per_zero = 1e6 * floor_s / signs.sum()  # the bare flow's time per sign-change component
     lines.append(f"per trajectory {signs.sum() / n_traj:.0f} panel components with a sign change, and "
                  f"{zeros / n_traj:.0f} sign changes of the components along all the nodes in time order (their "
