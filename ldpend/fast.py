@@ -136,8 +136,9 @@ KAPPA = 0.7
 #: [0.3, KAPPA) moves the LDs by at most 5.1e-11 from the careful quadrature's (the band's own error
 #: against the reference: 1.5e-9 with either), where the plain rule would move them by up to
 #: 7.8e-8; with 0.2, 9.1e-10.  They are a quarter of all components, and the fast mode takes
-#: 8-9 % less time (``--part cost``, its ``fast_careful`` column; 90 ns each instead of the careful
-#: quadrature's 220-470, ``--part budget``).
+#: 5 % less time (``--part cost``, its ``fast_careful`` column: 0.945; ``--part budget``: 97 ns each by
+#: numba's code, where the careful quadrature takes 231-493 ns per component by numba's code and
+#: 94-256 as the SIMD kernel does it, by kind of component).
 KAPPA_HERMITE = 0.3
 #: Skip the quadrature (the LD comes out 0): only for benchmarks/fast_ld.py's split of the cost.
 _SKIP_QUADRATURE = False
