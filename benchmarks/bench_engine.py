@@ -37,6 +37,8 @@ from scipy.integrate import solve_ivp
 import ldpend as L
 from ldpend.descriptors import integrate_ld
 
+from _machine import header
+
 CASES = [(1.0, 1.0, -2.0), (1.0, 1.0, 0.0), (1.0, 1.0, 5.0), (1.0, 1.0, 20.0),
          (1.0, 8.0, -9.0), (1.0, 8.0, 20.0), (1.0, 8.0, 100.0)]
 TAU, RTOL = 700.0, 1e-8
@@ -118,6 +120,7 @@ def compare_lanes(n=40, repeat=3):
     cap = angle_scale_cap("wrapped", 5)
     numba.set_num_threads(1)
     base = None
+    print(header())
     print(f"solve_ensemble, {n} trajectories (tau=700, rtol=1e-8, LD system), one thread, median of {repeat}:")
     for lanes in (1, 2, 4, 8):
         solve_ensemble(ld_rhs, y0[:2], params, TAU, lanes=lanes, scale_cap=cap)
@@ -144,8 +147,9 @@ def main():
     n_threads = numba.get_num_threads()
     # compile (or load from the on-disk cache) before timing
     warm = L.DoublePendulum(1.0, 1.0)
-    L.chaos_indicators(warm, 20.0, [0.12], [0.55], tau=1.0)
+    L.chaos_indicators(warm, 20.0, [0.12], [0.55], tau=1.0, mode="paper")
     rows = []
+    print(header())
     print(f"ldpend {L.__version__}, numba {numba.__version__}, numpy {np.__version__}, "
           f"{platform.processor() or platform.machine()}, {n_threads} threads; tau={TAU}, rtol=atol={RTOL}")
     header = ("alpha sigma    H0 | scipy(math) s  nfev   | scipy(numpy) s | ldpend ms  nfev   | ratio math  numpy |"
@@ -160,8 +164,8 @@ def main():
         nb_states, valid = L.neighbours(pend, energy, [th], [p1])
         five = np.vstack([center[None], nb_states[0][valid[0]]])
         numba.set_num_threads(1)
-        t_traj, (ld, _, stats, _) = median_time(lambda: integrate_ld(pend, center, angles="raw"))
-        t_point, _ = median_time(lambda: L.chaos_indicators(pend, energy, [th], [p1], angles="raw"))
+        t_traj, (ld, _, stats, _) = median_time(lambda: integrate_ld(pend, center, mode="paper", angles="raw"))
+        t_point, _ = median_time(lambda: L.chaos_indicators(pend, energy, [th], [p1], mode="paper", angles="raw"))
         numba.set_num_threads(n_threads)
         scipy_times, scipy_nfev = [], []
         for s_ in five:
@@ -195,9 +199,11 @@ def main():
     n = 16 if args.quick else 48
     pts = L.sample_section(pend, 20.0, n, seed=1)
     numba.set_num_threads(1)
-    t1, _ = median_time(lambda: L.chaos_indicators(pend, 20.0, pts[:, 0], pts[:, 1], chunk_size=n), repeat=3)
+    t1, _ = median_time(lambda: L.chaos_indicators(pend, 20.0, pts[:, 0], pts[:, 1], mode="paper", chunk_size=n),
+                        repeat=3)
     numba.set_num_threads(n_threads)
-    tn, _ = median_time(lambda: L.chaos_indicators(pend, 20.0, pts[:, 0], pts[:, 1], chunk_size=n), repeat=3)
+    tn, _ = median_time(lambda: L.chaos_indicators(pend, 20.0, pts[:, 0], pts[:, 1], mode="paper", chunk_size=n),
+                        repeat=3)
     print(f"ensemble of {n} points (alpha=sigma=1, H0=20, 5 trajectories each): 1 thread {t1:.2f} s, "
           f"{n_threads} threads {tn:.2f} s, speed-up {t1 / tn:.2f}x (target >= 1.8x on 2 cores); "
           f"{tn / n * 1e3:.1f} ms per point on {n_threads} threads")

@@ -9,7 +9,7 @@ This script computes D, R, C, S for fixed regular and chaotic points at rtol = a
 (the paper), 1e-10, 1e-12 and 1e-13, and prints each indicator's ratio to its 1e-13 value.
 A ratio far from 1 at 1e-8 means the paper-mode value is dominated by integration error.
 (1e-13 is not a converged reference either: see tests/test_descriptors.py::test_golden_regular_ld;
-the fast-LD issue builds one.)
+``benchmarks/fast_ld.py --part accuracy`` measures against one.)
 
 Usage:  python benchmarks/paper_mode_noise.py
 """
@@ -19,6 +19,8 @@ from __future__ import annotations
 import pandas as pd
 
 import ldpend as L
+
+from _machine import header
 
 # (alpha, sigma, H0, theta1, p1, what): regular points have D ~ 1e-5 at tau = 700, chaotic D ~ 1e-2
 POINTS = [
@@ -33,11 +35,12 @@ RTOLS = [1e-8, 1e-10, 1e-12, 1e-13]
 
 
 def main():
+    print(header())
     rows = []
     for alpha, sigma, energy, th, p1, what in POINTS:
         pend = L.DoublePendulum(alpha, sigma)
         for rtol in RTOLS:
-            df = L.chaos_indicators(pend, energy, [th], [p1], rtol=rtol, atol=rtol)
+            df = L.chaos_indicators(pend, energy, [th], [p1], rtol=rtol, atol=rtol, mode="paper")
             r = df.iloc[0]
             rows.append({"alpha": alpha, "sigma": sigma, "H0": energy, "theta1": th, "p1": p1, "kind": what,
                          "rtol": rtol, "LD": r["LD"], "D": r["D"], "R": r["R"], "C": r["C"], "S": r["S"]})

@@ -15,6 +15,8 @@ import pandas as pd
 import ldpend as L
 from ldpend.validation import agreement_table
 
+from _machine import header
+
 SETTINGS = ([("tau", t) for t in (200.0, 700.0, 2000.0)] + [("spacing", s) for s in (1e-3, 1e-5, 1e-6)]
             + [("rtol", r) for r in (1e-10, 1e-12)])
 
@@ -30,6 +32,7 @@ def main():
     pend = L.DoublePendulum(args.alpha, args.sigma)
     pts = L.sample_section(pend, args.energy, args.n, seed=11)
     ref = L.sali(pend, args.energy, pts[:, 0], pts[:, 1], t_final=args.t_final)["chaotic"]
+    print(header())
     print(f"alpha={args.alpha:g} sigma={args.sigma:g} H0={args.energy:g}, {args.n} points (seed 11); "
           f"SALI chaotic fraction {float(ref.astype(bool).mean()):.3f} (t_final={args.t_final:g})")
     rows = []
@@ -38,7 +41,7 @@ def main():
         kw[key] = value
         t0 = time.perf_counter()
         table = L.chaos_indicators(pend, args.energy, pts[:, 0], pts[:, 1], tau=kw["tau"], spacing=kw["spacing"],
-                                   rtol=kw["rtol"], atol=kw["rtol"])
+                                   rtol=kw["rtol"], atol=kw["rtol"], mode="paper")
         res = L.classify(table)
         agree = agreement_table(res.table, ref)
         row = {"setting": f"{key}={value:g}", "seconds": round(time.perf_counter() - t0, 1)}

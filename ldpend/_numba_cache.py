@@ -14,9 +14,8 @@ stale cache is never loaded.
 The stamp also holds the numba settings that change the compiled code without reaching numba's
 own cache key (:data:`CODEGEN_SETTINGS`: the optimisation level, the vectorizers, debug info,
 profiling, bounds checks; numba issue #10821): otherwise a kernel compiled once under, say,
-``NUMBA_ENABLE_PROFILING=1`` (for ``perf``) is loaded by every later run without it.  That
-happened in issue 3's session 15: ``python benchmarks/fast_ld.py --part budget`` timed the fast
-mode at 56 ms per point instead of 49 until the cache was cleared.
+``NUMBA_ENABLE_PROFILING=1`` (for ``perf``) is loaded by every later run without it, and every
+timing made with it measures the slower profiling build.
 
 The locators subclass numba's own (in-tree ``__pycache__``, ``NUMBA_CACHE_DIR``, user-wide),
 so the cache lives where numba would put it; only the stamp differs.  ``CacheImpl`` and the

@@ -20,7 +20,8 @@ componentwise scale ``atol + rtol * max(|y_n|, |y_{n+1}|)`` (optionally capped p
 see ``scale_cap``), the step factor
 ``min(10, max(0.2, 0.9 err^{-1/8}))``, no growth right after a rejection, and the
 same initial-step heuristic.  So for the same problem and tolerances it takes the
-same steps as SciPy, about a hundred times faster.
+same steps as SciPy, many times faster (``benchmarks/bench_engine.py``,
+``benchmarks/results/engine.txt``).
 
 Every integration returns a status code, never a silent NaN:
 
@@ -82,10 +83,9 @@ _C = np.ascontiguousarray(_coef.C[:_NS])
 _E3 = np.ascontiguousarray(_coef.E3)
 _E5 = np.ascontiguousarray(_coef.E5)
 
-#: Default number of interleaved trajectories per thread in :func:`solve_ensemble`.  Measured with
-#: ``python benchmarks/bench_engine.py --lanes`` (40 LD trajectories, one thread, 2-core VM): 4 lanes
-#: are 1.3-1.7x faster than 1 lane and ~1.16x faster than calling :func:`solve` one by one; 8 lanes
-#: gain nothing more (``benchmarks/results/lanes.txt``).
+#: Default number of interleaved trajectories per thread in :func:`solve_ensemble`: the fastest of
+#: 1, 2, 4 and 8 lanes in ``python benchmarks/bench_engine.py --lanes`` (40 LD trajectories, one
+#: thread), faster than calling :func:`solve` one by one (``benchmarks/results/lanes.txt``).
 DEFAULT_LANES = 4
 
 _SAFETY = 0.9

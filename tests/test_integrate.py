@@ -78,10 +78,10 @@ def test_same_steps_as_scipy_on_a_smooth_problem():
     """Same method and controller as solve_ivp(DOP853): same number of steps, the same answer but for
     rounding.  SciPy sums the stages with NumPy dot products, whose order of summation follows
     OpenBLAS's kernel for the CPU, so the rounding differs by machine: after these 144 steps the two
-    agree to 1.6e-12 on a 2.25 GHz Zen 2 EPYC with OpenBLAS's Zen or Haswell kernels, to 4e-15 there
-    with its SandyBridge or Prescott kernels (``OPENBLAS_CORETYPE``; issue 3, session 12), to better
-    than 1e-12 on the machines before it; a wrong coefficient or controller shows as other step
-    counts and errors of the order of the tolerance, 1e-9."""
+    agree to 1.6e-12 on a 2.25 GHz Zen 2 EPYC with OpenBLAS's Zen or Haswell kernels and to 4e-15
+    there with its SandyBridge or Prescott kernels (``OPENBLAS_CORETYPE``), hence rtol 1e-11 below;
+    a wrong coefficient or controller shows as other step counts and errors of the order of the
+    tolerance, 1e-9."""
     y, stats = solve(oscillator, [1.0, 0.0], [3.0], 20.0, rtol=1e-9, atol=1e-12)
     ref = solve_ivp(_oscillator_py, (0, 20.0), [1.0, 0.0], method="DOP853", rtol=1e-9, atol=1e-12)
     assert stats["status"] == 0
