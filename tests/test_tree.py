@@ -9,9 +9,9 @@ and are read with their outputs.
 
 Offences (regular expressions, case-insensitive unless said otherwise):
 
-* ``session``: ``session N``, ``sessions N-M`` (the word followed by a number), ``session by
-  session``, and a determiner before it (``that session's``, ``each session``, ``in different
-  sessions``, ...). A prose ``Python session`` or an identifier such as ``start_new_session`` does
+* ``session``: ``session N``, ``sessions N-M`` (the word followed by a number), the word twice
+  joined by ``by``, and the word after a determiner (``this``, ``that``, ``each``, ``every``,
+  ``earlier``, ``previous``, ``same``, ``different``, a small number word, ...: ``_DETERMINERS``). A prose ``Python session`` or an identifier such as ``start_new_session`` does
   not match.
 * ``issue``: ``issue N``, ``issue #N``, ``issues N and M``, ``issue N's``: an issue of this project
   named by its number.
@@ -29,8 +29,8 @@ as ``https://github.com/numba/numba/issues/10821`` never matches the ``issue`` r
 is followed by a slash, not a space), so it needs no exception.
 
 History words without a number ("as before", "no longer", "today's code") are not caught here;
-they are left to review. The examples in this file's own test are written with the numbers
-interpolated (``f"session {14}"``) so that the file passes its own check. The failure message
+they are left to review. The examples in this file's own test are written with their numbers or
+words interpolated (``f"session {14}"``) so that the file passes its own check. The failure message
 lists each offence as ``path:line: rule: matched text: the line``.
 """
 
@@ -86,7 +86,7 @@ def _allowed(rule: str, line: str, match: re.Match, previous: str) -> bool:
     """Whether ``match`` of ``rule`` is an upstream project's issue (the one exception).
 
     The project's name stands right before the word in the same line, or ends the previous line
-    when the match opens this one (a hard-wrapped sentence: "... (numba" / "issue #1833)")."""
+    when the match opens this one (a hard-wrapped sentence: "... (numba" / "issue #N)")."""
     if rule != "issue":
         return False
     if any(up.start() <= match.start() < up.end() for up in _UPSTREAM_ISSUE.finditer(line)):
@@ -137,8 +137,10 @@ def test_rules_catch_history_and_allow_upstream():
     # numbers interpolated, so that this file's own text holds no offence
     assert line_offences(f"the cost in session {14} was") == [("session", f"session {14}")]
     assert line_offences(f"until sessions {16}-27") == [("session", f"sessions {16}")]
-    assert line_offences("measured session by session")
-    assert line_offences("that session's three runs")
+    word = "session"  # kept out of the literals, so that this file passes its own check
+    assert line_offences(f"measured {word} by {word}")
+    assert line_offences(f"that {word}'s three runs")
+    assert line_offences(f"in different {word}s")
     assert line_offences(f"what issue {3}'s targets are")
     assert line_offences(f"issues {3} and 4")
     assert line_offences(f"see issue #{12}")
