@@ -1,32 +1,31 @@
 r"""Cusp-aware quadrature of :math:`\int |f(t)|^p\,dt` from values of a smooth ``f`` on panels.
 
-Used by the fast LD mode (:mod:`ldpend.fast`).  The time axis is cut into panels of equal width;
-on each panel the exact values of the four components of the vector field are known at the
-``n`` Gauss--Legendre nodes (the integrator's dense output evaluated there).  For each component:
+Used by the fast LD mode (:mod:`ldpend.fast`).  The time axis is cut into panels; on each panel
+the values and time derivatives of the four components of the vector field are known at the
+``n`` Gauss--Legendre nodes (from the integrator's Taylor polynomials).  For each component:
 
 * **Plain panels** (all node values of one sign and ``min|f| >= kappa max|f|``): the
   ``n``-point Gauss--Legendre rule on :math:`|f|^p`, which is analytic there.
 * **Hermite panels** (all node values of one sign, ``lam max|f| <= min|f| < kappa max|f|``): the
   ``2n``-point Gauss--Legendre rule on :math:`|P|^p`, P the Hermite interpolant below, without
   looking for zeros (:func:`hermite_gauss`).
-* **Careful panels** (a sign change among the nodes, or a node value much smaller than the
-  others, ``min|f| < lam max|f|``: a zero of ``f`` inside or just outside the panel): ``f`` is replaced by its Hermite
-  interpolating polynomial ``P`` through the node values and derivatives (degree ``2n - 1``,
-  so its error falls as fast as the Gauss rule's), the real zeros
-  of ``P`` in ``[-1 - eta, 1 + eta]`` are bracketed on the nodes and refined by the
-  safeguarded Newton, and :math:`\int |P|^p` is summed over the pieces between zeros with
-  Gauss--Jacobi rules whose weight :math:`(1 \mp x)^p` carries the cusp at a zero end.  A
-  zero just outside the panel (at distance ``d`` from its end) is handled by a geometric mesh
-  graded towards that end (pieces ``d, 2d, 4d, ...``), so every piece sees the singularity at
-  least one piece width away.
+* **Careful panels** (a sign change among the nodes, or ``min|f| < lam max|f|``: a zero of ``f``
+  inside or just outside the panel), :func:`careful_batch`: ``f`` is replaced by its Hermite
+  interpolating polynomial ``P`` through the node values and derivatives (degree ``2n - 1``, so
+  its error falls as fast as the Gauss rule's), the real zeros of ``P`` in ``[-1 - eta, 1 + eta]``
+  are bracketed on a scan and refined by safeguarded Newton, and :math:`\int |P|^p` is summed over
+  the pieces between zeros with Gauss--Jacobi rules whose weight :math:`(1 \mp x)^p` carries the
+  cusp at a zero end.  A zero just outside the panel (at distance ``d`` from its end) is handled
+  by a geometric mesh graded towards that end (pieces ``d, 2d, 4d, ...``), so every piece sees
+  the singularity at least one piece width away.
 * **Near-zero minima**: where ``|P|`` dips towards zero without crossing it (a pair of complex
-  zeros ``xc +- i w`` close to the real axis), :math:`|P|^p` is analytic but varies on the
-  scale ``w``; the panel is cut at ``xc`` and the pieces are graded towards it in the same way.
-  (Without this, a dip with ``w`` ~ 0.05 costs the Gauss rule on the whole panel a relative
-  error of ~1e-3 on that panel, enough to move a regular orbit's LD by 1e-6.)
+  zeros ``xc +- i w`` close to the real axis), :math:`|P|^p` is analytic but varies on the scale
+  ``w``; the panel is cut at ``xc`` and the pieces are graded towards it in the same way.
+  (Without this, a dip with ``w`` ~ 0.05 costs the Gauss rule on the whole panel a relative error
+  of ~1e-3 on that panel, enough to move a regular orbit's LD by 1e-6.)
 
-Panel coordinates are ``x`` in ``[-1, 1]``; all functions return integrals over ``x`` (the
-caller multiplies by half the panel width).
+Panel coordinates are ``x`` in ``[-1, 1]``; all functions return integrals over ``x`` (the caller
+multiplies by half the panel width).
 """
 
 from __future__ import annotations
@@ -35,64 +34,20 @@ import math
 
 import numba as nb
 import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
 
-from ._heyoka_step import _call4
-
-
-@intrinsic
-def fma(typingctx, a, b, c):
-    """``a * b + c`` rounded once: LLVM's ``llvm.fma``, a fused multiply-add where the CPU has one
-    and a correctly rounded library call where it does not, so the same bits on every machine
-    and every LLVM version (unlike letting the compiler contract ``a * b + c`` on its own).  The
-    Horner recurrences of the quadrature use it: half the latency of a multiply then an add."""
-    sig = types.float64(a, b, c)
-
-    def codegen(context, builder, signature, args):
-        vals = [context.cast(builder, v, t, types.float64) for v, t in zip(args, signature.args)]
-        d = ir.DoubleType()
-        f = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
-        return builder.call(f, vals)
-
-    return sig, codegen
-
-
-@intrinsic
-def cttz(typingctx, m):
-    """The number of trailing zero bits of the int64 ``m`` (not 0): LLVM's ``llvm.cttz``, one
-    instruction (``tzcnt``), so that a loop over the set bits of a mask runs once per bit."""
-    sig = types.int64(types.int64)
-
-    def codegen(context, builder, signature, args):
-        i64 = ir.IntType(64)
-        f = builder.module.declare_intrinsic("llvm.cttz", [i64, ir.IntType(1)])
-        return builder.call(f, [args[0], ir.Constant(ir.IntType(1), 1)])
-
-    return sig, codegen
-
-
-#: Width (in panel coordinates, the panel being [-1, 1]) of the margins searched for zeros
-#: outside the panel, and the number of pieces each margin is scanned in.  (0.75 until session 8
-#: of issue 3: 0.5 costs 8 % less quadrature time and moves the LDs of ``benchmarks/fast_ld.py``
-#: by at most 2e-9, median 2e-11, far below the trajectory's own error at tolerance 1e-8.
-#: N_MARGIN was 2 until session 9: one piece, now that :func:`_hidden_pair` looks inside each
-#: scan interval, costs 6 % less quadrature time and moves 46 of the 280 LDs of the benchmark's
-#: points by at most 9e-12.)
+#: Width (in panel coordinates, the panel being [-1, 1]) of the margins searched for zeros outside
+#: the panel, and the number of pieces each margin is scanned in.
 ETA = 0.5
 N_MARGIN = 1
-#: A minimum of |P| that does not cross zero is a break point when the complex zeros of its
-#: local quadratic lie closer than this to the real axis (panel coordinates).
+#: A minimum of |P| that does not cross zero is a break point when the complex zeros of its local
+#: quadratic lie closer than this to the real axis (panel coordinates).
 W_NEAR = 2.0
-
 
 def _hermite_conditions(xn):
     """The Hermite interpolation conditions on the monomials x^k, k < 2n, at the nodes ``xn``: rows
     ``xn^k`` (values) then ``k xn^(k-1)`` (derivatives), so that ``H @ coef = [f(xn), f'(xn)]``."""
     k = np.arange(2 * xn.size)
     return np.vstack([xn[:, None] ** k, k * xn[:, None] ** np.maximum(k - 1, 0)])
-
 
 def rules(n_nodes: int, n_jacobi: int, p: float):
     """Node sets: Legendre nodes and weights, and four segment rules.
@@ -121,14 +76,13 @@ def rules(n_nodes: int, n_jacobi: int, p: float):
         tw[k] = w / ((1.0 - x) ** a * (1.0 + x) ** b)
     return xn, wn, vinv_t, hinv_t, tx, tw
 
-
 def hermite_gauss(n_nodes: int):
     r"""The ``2 n_nodes``-point Gauss--Legendre rule on the Hermite interpolant of node data.
 
     Returns ``(hx_t, hw)``: ``data @ hx_t`` are the values, at the ``2 n`` Gauss--Legendre nodes
     ``y_m``, of the Hermite interpolant P (degree ``2n - 1``) through the values and derivatives
     ``data = [f(x_1..n), f'(x_1..n)]`` at the ``n`` Gauss--Legendre nodes ``x`` (the layout of
-    :func:`careful_sized`'s ``datas``), so that :math:`\int_{-1}^1 |P|^p \approx \sum_m hw_m
+    :func:`careful_batch`'s ``datas``), so that :math:`\int_{-1}^1 |P|^p \approx \sum_m hw_m
     |(data\,hx_t)_m|^p` without P's coefficients.  ``hx_t`` solves ``H^T hx_t = Y^T``, ``H`` the
     Hermite conditions on the monomials (:func:`_hermite_conditions`, as in :func:`rules`),
     ``Y[m, k] = y_m^k``.
@@ -137,7 +91,6 @@ def hermite_gauss(n_nodes: int):
     y, hw = np.polynomial.legendre.leggauss(2 * n_nodes)
     hx_t = np.linalg.solve(_hermite_conditions(xn).T, (y[:, None] ** np.arange(2 * n_nodes)).T)
     return np.ascontiguousarray(hx_t), hw
-
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def powp(a, p):
@@ -149,46 +102,35 @@ def powp(a, p):
         return a
     return a**p
 
-
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def horner(c, x, nd):
     """The polynomial with the monomial coefficients ``c[:nd]`` (ascending) at ``x``."""
     r = 0.0
     for k in range(nd - 1, -1, -1):
-        r = fma(r, x, c[k])
+        r = r * x + c[k]
     return r
-
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def horner_d(c, x, nd):
     """The derivative of the polynomial ``c[:nd]`` at ``x``."""
     r = 0.0
     for k in range(nd - 1, 0, -1):
-        r = fma(r, x, k * c[k])
+        r = r * x + k * c[k]
     return r
-
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def horner_d2(c, x, nd):
     """The second derivative of the polynomial ``c[:nd]`` at ``x``."""
     r = 0.0
     for k in range(nd - 1, 1, -1):
-        r = fma(r, x, k * (k - 1) * c[k])
+        r = r * x + k * (k - 1) * c[k]
     return r
-
 
 # Rows of the task arrays of :func:`careful_batch` (``fw``: floats, ``iw``: integers).
 _TA, _TB, _TFA, _TFB, _TX, _TFX, _TDX, _TOUT, _MFA, _MFB, _MXA, _MXB, _TX0 = range(13)
 _TC, _TKIND, _TACT, _MTASK = range(4)
 #: Task kinds: a zero of P, a zero of P' (a minimum of |P|), an event already known (a zero at a scan point).
 _ZERO, _DZERO, _KNOWN = 0, 1, 2
-#: The most pieces one segment can have (:func:`_segment`): its graded pieces double in width from
-#: the distance to the next zero, at least the smallest positive double, to half the segment, at
-#: most 1,076 doublings on each side.  The record of pieces (:func:`_segment_pieces`) of a
-#: :func:`workspace` holds this many and 32 more per interpolant (in the benchmark's panels a
-#: careful component has 2 to 3): it is integrated and emptied before a segment could overflow it.
-_SEGMENT_PIECES = 2 * 1076 + 1
-
 
 @nb.njit(cache=True, inline="always")
 def _task(fw, iw, t, c, kind, a, b, fa, fb):
@@ -205,7 +147,6 @@ def _task(fw, iw, t, c, kind, a, b, fa, fb):
     fw[_TOUT, t] = a
     if kind != _KNOWN:
         fw[_TX0, t] = a - fa * (b - a) / (fb - fa)
-
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _refine(coefs, nd, fw, iw, t0, t1):
@@ -251,18 +192,18 @@ def _refine(coefs, nd, fw, iw, t0, t1):
             if kind[t] == _DZERO:  # P' and P'' (the operations of horner_d and horner_d2)
                 r = 0.0
                 for k in range(nd - 1, 0, -1):
-                    r = fma(r, x, k * coefs[c, k])
+                    r = r * x + k * coefs[c, k]
                 r2 = 0.0
                 for k in range(nd - 1, 1, -1):
-                    r2 = fma(r2, x, k * (k - 1) * coefs[c, k])
+                    r2 = r2 * x + k * (k - 1) * coefs[c, k]
                 fxs[u] = r
                 dxs[u] = r2
             else:  # P and P' in one pass
                 fx = coefs[c, nd - 1]
                 dx = 0.0
                 for k in range(nd - 2, -1, -1):
-                    dx = fma(dx, x, fx)
-                    fx = fma(fx, x, coefs[c, k])
+                    dx = dx * x + fx
+                    fx = fx * x + coefs[c, k]
                 fxs[u] = fx
                 dxs[u] = dx
         nn = 0
@@ -292,8 +233,7 @@ def _refine(coefs, nd, fw, iw, t0, t1):
     for u in range(na):
         out[act[u]] = xs[act[u]]
 
-
-@nb.njit(cache=True, inline="always", error_model="numpy")  # inlined into careful (see _segment)
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _rule(coef, tx, tw, k, a, b, p, work, nd, nq):
     """Rule ``k`` of :func:`rules` (``nq`` nodes) applied to |P|^p on [a, b], P the polynomial
     ``coef[:nd]`` (Horner run across the nodes at once)."""
@@ -305,15 +245,12 @@ def _rule(coef, tx, tw, k, a, b, p, work, nd, nq):
     for d in range(nd - 2, -1, -1):
         c = coef[d]
         for m in range(nq):
-            work[1, m] = fma(work[1, m], work[0, m], c)
+            work[1, m] = work[1, m] * work[0, m] + c
     s = 0.0
     for m in range(nq):
-        s = fma(tw[k, m], powp(work[1, m], p), s)
+        s = tw[k, m] * powp(work[1, m], p) + s
     return half * s
 
-
-# Inlined into careful, with _rule: the fast mode went from 47.4 to 43.8 ms per point in
-# `python benchmarks/fast_ld.py --part cost` (same LDs bit for bit).
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work, nd, nq):
     """Integral of |P|^p on [a, b].
@@ -342,66 +279,6 @@ def _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work, nd, nq):
     total += _rule(coef, tx, tw, k, lo, hi, p, work, nd, nq)
     return total
 
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _segment_pieces(c, a, b, ra, rb, dl, dr, pieces, mark, npc):
-    """:func:`_segment`'s pieces, recorded instead of integrated: piece ``i = npc, npc + 1, ...``
-    gets ``pieces[:, i] = (c, lo, hi, k)`` (interpolant, ends, rule) and ``mark[i] = 0``, its last
-    ``mark = 1`` (the end of a segment), in the order in which :func:`_segment` adds them; returns
-    the new count.  (For :func:`_fold_pieces`, after :mod:`ldpend._simd`'s rules have run on them.)"""
-    lo = a
-    hi = b
-    s = a - dl
-    while lo - s < 0.5 * (hi - lo):
-        w = lo - s
-        npc = _piece(pieces, mark, npc, c, lo, lo + w, 1 if (ra and lo == a) else 0)
-        lo += w
-    s = b + dr
-    while s - hi < 0.5 * (hi - lo):
-        w = s - hi
-        npc = _piece(pieces, mark, npc, c, hi - w, hi, 2 if (rb and hi == b) else 0)
-        hi -= w
-    k = (1 if (ra and lo == a) else 0) + (2 if (rb and hi == b) else 0)
-    npc = _piece(pieces, mark, npc, c, lo, hi, k)
-    mark[npc - 1] = 1
-    return npc
-
-
-@nb.njit(cache=True, inline="always")
-def _piece(pieces, mark, i, c, lo, hi, k):
-    """Record piece ``i``: rule ``k`` on [lo, hi] of interpolant ``c`` (:func:`_segment_pieces`)."""
-    pieces[0, i] = c
-    pieces[1, i] = lo
-    pieces[2, i] = hi
-    pieces[3, i] = k
-    mark[i] = 0
-    return i + 1
-
-
-@nb.njit(cache=True, inline="always")
-def _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out):
-    """The integrals of the recorded pieces ``i < npc`` (:func:`_segment_pieces`) by the compiled
-    rules at ``rule_f`` (:func:`ldpend._simd.jacobi_pieces`: each piece's :func:`_rule`, the same
-    value bit for bit), added up as :func:`_careful_sized` adds them: the pieces of a segment in
-    order (``sums[0]``), the segments of an interpolant in order (``sums[1]``); ``mark[i] = 2`` ends
-    interpolant ``pieces[0, i]``, whose total goes to ``out``.  The running sums carry over between
-    calls, so the result does not depend on where the pieces were cut into calls.  (``sums[2:]``
-    is the call's parameter block.)"""
-    if npc == 0:
-        return
-    sums[2] = npc  # the compiled function's parameter block: the count, the record's length
-    sums[3] = pieces.shape[1]
-    _call4(rule_f, pieces.ctypes.data, coefs.ctypes.data, values.ctypes.data, sums.ctypes.data + 16)
-    for i in range(npc):
-        sums[0] += values[i]
-        if mark[i] >= 1:
-            sums[1] += sums[0]
-            sums[0] = 0.0
-            if mark[i] == 2:
-                out[int(pieces[0, i])] = sums[1]
-                sums[1] = 0.0
-
-
 @nb.njit(cache=True, error_model="numpy")
 def _add_event(ev, ne, x, w):
     """Append a zero (``w = 0``) or a near-zero minimum (``w > 0``) at ``x`` to the sorted events.
@@ -425,7 +302,6 @@ def _add_event(ev, ne, x, w):
     ev[1, q] = w
     return ne + 1
 
-
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _scan_point(xn, q):
     """Point q of the scan: N_MARGIN + 1 points on [-1 - ETA, -1], the nodes, N_MARGIN + 1 on [1, 1 + ETA]."""
@@ -435,7 +311,6 @@ def _scan_point(xn, q):
     if q <= N_MARGIN + n:
         return xn[q - N_MARGIN - 1]
     return 1.0 + (q - N_MARGIN - n - 1) * (ETA / N_MARGIN)
-
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _reach(ev, ne, x, left, skip_zero_at_x):
@@ -453,13 +328,11 @@ def _reach(ev, ne, x, left, skip_zero_at_x):
         d = min(d, abs(dx) if we == 0.0 else math.sqrt(dx * dx + we * we))
     return d
 
-
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _ch(fa, da, fb, db, h):
     """``c h``, ``c`` the coefficient of s (1 - s) in the derivative of the cubic Hermite
     interpolant of (fa, da, fb, db) on an interval of width ``h`` (:func:`_hidden_pair`)."""
     return 6.0 * (fb - fa) - 3.0 * (da + db) * h
-
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _s_shape_possible(fa, da, fb, db, h):
@@ -467,7 +340,6 @@ def _s_shape_possible(fa, da, fb, db, h):
     on every interval): P' keeps its sign at both ends, but the cubic's derivative may not."""
     ch = _ch(fa, da, fb, db, h)
     return (da * db > 0.0) & (ch * da < 0.0) & (abs(db - da) * h < abs(ch))
-
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _hidden_pair(xa, fa, da, xb, fb, db):
@@ -491,7 +363,6 @@ def _hidden_pair(xa, fa, da, xb, fb, db):
         return np.nan
     return xa + s * (xb - xa)
 
-
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _cubic_zero(xa, fa, da, xb, fb, db, x_secant):
     """A first iterate for the zero of P in [xa, xb] (P(xa), P(xb) of opposite signs): two Newton
@@ -510,7 +381,6 @@ def _cubic_zero(xa, fa, da, xb, fb, db, x_secant):
         s = s - val / der if der != 0.0 else -1.0
     return xa + s * h if 0.0 < s < 1.0 else x_secant
 
-
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _quadratic_zero(xa, fa, da, xb, fb, db, x_secant):
     """A first iterate for the zero of P' in [xa, xb] (P'(xa), P'(xb) of opposite signs): the zero
@@ -526,7 +396,6 @@ def _quadratic_zero(xa, fa, da, xb, fb, db, x_secant):
         s = s - val / der if der != 0.0 else -1.0
     return xa + s * h if 0.0 < s < 1.0 else x_secant
 
-
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _scan_item_possible(fa, da, fb, db):
     """True exactly where :func:`_scan_step` records an item on an interval with these end values
@@ -535,7 +404,6 @@ def _scan_item_possible(fa, da, fb, db):
     qa = da > 0.0
     return (fa == 0.0) | ((fb != 0.0) & (pa != (fb > 0.0))) | (
         (fb != 0.0) & (da != 0.0) & (db != 0.0) & (qa != (db > 0.0)) & (qa != pa))
-
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db):
@@ -564,68 +432,31 @@ def _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db):
         return ni + 1, nt + 1, n_min + 1
     return ni, nt, n_min
 
-
 @nb.njit(cache=True)
 def workspace(n_calls, n_data, n_nodes, n_jacobi):
     """Work arrays for :func:`careful_batch` with up to ``n_calls`` interpolants of ``n_data``
     coefficients on ``n_nodes`` nodes (rules of ``n_jacobi`` nodes): ``(coefs, scan, ev, items,
-    n_items, fw, iw, rule_work, sx, pieces, mark, values, sums, out)``; the results are in
-    ``out[:nc]`` (``pieces`` to ``sums``: the record of :func:`_segment_pieces`).  ``scan[:, c]``:
+    n_items, fw, iw, rule_work, sx, out)``; the results are in ``out[:nc]``.  ``scan[:, c]``:
     interpolant c's scan (:func:`_start`: P at the scan points ``sx``, then P' there, then the mask
-    of the scan intervals that may hold an item), a column per interpolant, ``n_calls`` rounded
-    up to 4 of them (:func:`ldpend._simd.careful_start` writes four at a time)."""
+    of the scan intervals that may hold an item)."""
     n_pts = n_nodes + 2 + 2 * N_MARGIN
     # a scan interval gives two items at most (split by _hidden_pair), each item one task and
     # two more for a minimum that crosses zero, and two events
     n_tasks = n_calls * 6 * n_pts
-    n_pieces = (_SEGMENT_PIECES + 32 * n_calls + 3) // 4 * 4  # (the compiled rules run 4 at a time)
-    return (np.empty((n_calls, n_data)),
-            np.zeros((2 * n_pts + 1, (n_calls + 3) // 4 * 4)),
-            np.empty((2, 4 * n_pts)),
-            np.empty((n_calls, 2 * n_pts), dtype=np.int64),
-            np.empty(n_calls, dtype=np.int64),
-            np.empty((13, n_tasks)),
-            np.empty((4, n_tasks), dtype=np.int64),
-            # 16 columns or more: with 8 the quadrature kernel ran ~10 % slower on batches of the
-            # benchmark's points (a one-off measurement, recorded in issue 3's notes; cause not found)
-            np.empty((2, max(16, n_jacobi))),
-            np.empty(n_pts),
-            np.zeros((4, n_pieces)), np.zeros(n_pieces, dtype=np.int64), np.empty(n_pieces), np.zeros(4),
-            np.empty(n_calls))
-
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
-    """:func:`careful_sized` with the sizes read from the arrays."""
-    careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, xn.size, datas.shape[1], tx.shape[1])
-
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq):
-    """:func:`_careful_sized` (see there), all of it, in numba's code."""
-    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, _start, _segment_now, 0)
-
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def careful_given(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, rule_f):
-    """:func:`_careful_sized` with its first stages already done: ``ws``' ``coefs[:nc]`` and
-    ``scan[:, :nc]`` (P and P' at the scan points, the mask of the intervals that may hold an item:
-    :func:`_start`) hold what it would compute (:func:`ldpend._simd.careful_start`, the same values
-    bit for bit, four components at a time in SIMD registers).  ``rule_f``: the address of
-    :func:`ldpend._simd.jacobi_pieces`' function for these rules (``tx``, ``tw``, ``p``; not 0),
-    which integrates the pieces four at a time (:func:`_fold_pieces`)."""
-    _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, _start_given, _segment_recorded, rule_f)
-
+    return (np.empty((n_calls, n_data)), np.zeros((2 * n_pts + 1, n_calls)), np.empty((2, 4 * n_pts)),
+            np.empty((n_calls, 2 * n_pts), dtype=np.int64), np.empty(n_calls, dtype=np.int64),
+            np.empty((13, n_tasks)), np.empty((4, n_tasks), dtype=np.int64), np.empty((2, n_jacobi)),
+            np.empty(n_pts), np.empty(n_calls))
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def _start(minv_t, datas, nc, coefs, scan, sx, n, nd):
-    """:func:`_careful_sized`'s first stages: the monomial coefficients ``coefs[c] = datas[c] @
+    """:func:`careful_batch`'s first stages: the monomial coefficients ``coefs[c] = datas[c] @
     minv_t`` and each interpolant's scan, ``scan[:, c]`` (``n_pts`` scan points ``sx``): P at the
     scan points (rows ``q < n_pts``: by Horner at the margins' points, the data at the nodes), P'
     there (rows ``n_pts + q``: by Horner at the margins, at the nodes the data (Hermite) or
     Horner), and in row ``2 n_pts`` the mask of the scan intervals that may hold an item (bit q
     for [sx[q - 1], sx[q]]: :func:`_scan_item_possible` or :func:`_s_shape_possible`, both
-    without branches, true on few intervals; on the others :func:`_careful_sized` has nothing to
+    without branches, true on few intervals; on the others :func:`careful_batch` has nothing to
     do), as an exact double."""
     n_pts = n + 2 + 2 * N_MARGIN
     nm = N_MARGIN + 1
@@ -636,7 +467,7 @@ def _start(minv_t, datas, nc, coefs, scan, sx, n, nd):
         for m in range(nd):
             dm = datas[c, m]
             for k in range(nd):
-                coefs[c, k] = fma(minv_t[m, k], dm, coefs[c, k])
+                coefs[c, k] = minv_t[m, k] * dm + coefs[c, k]
     for c in range(nc):
         for q in range(n_pts):
             if q < nm or q > N_MARGIN + n:  # a margin's point
@@ -644,9 +475,9 @@ def _start(minv_t, datas, nc, coefs, scan, sx, n, nd):
                 f = coefs[c, nd - 1]
                 d = (nd - 1) * coefs[c, nd - 1]
                 for k in range(nd - 2, -1, -1):
-                    f = fma(f, x, coefs[c, k])
+                    f = f * x + coefs[c, k]
                 for k in range(nd - 2, 0, -1):
-                    d = fma(d, x, k * coefs[c, k])
+                    d = d * x + k * coefs[c, k]
             else:  # a node: P and (Hermite data) P' are given
                 f = datas[c, q - nm]
                 d = datas[c, n + q - nm] if hermite else horner_d(coefs[c], sx[q], nd)
@@ -663,42 +494,8 @@ def _start(minv_t, datas, nc, coefs, scan, sx, n, nd):
         scan[2 * n_pts, c] = mask
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _start_given(minv_t, datas, nc, coefs, scan, sx, n, nd):
-    """:func:`_start` for :func:`careful_given`: nothing, its results are given."""
-    return
-
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _segment_now(coefs, c, a, b, ra, rb, dl, dr, tx, tw, p, rule_work, nd, nq, pieces, mark, values, sums, out, rule_f,
-                 npc, total):
-    """:func:`_careful_sized`'s segment [a, b] of interpolant ``c`` integrated now (:func:`_segment`),
-    added to ``total``; returns ``(npc, total)`` (``npc``, the record: unchanged, 0)."""
-    return npc, total + _segment(coefs[c], tx, tw, a, b, ra, rb, dl, dr, p, rule_work, nd, nq)
-
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _segment_recorded(coefs, c, a, b, ra, rb, dl, dr, tx, tw, p, rule_work, nd, nq, pieces, mark, values, sums, out,
-                      rule_f, npc, total):
-    """:func:`_careful_sized`'s segment [a, b] of interpolant ``c`` recorded (:func:`_segment_pieces`;
-    :func:`_careful_sized` has made room for it, :func:`_fold_pieces_now`); returns ``(npc, total)``
-    (``total`` unchanged, 0)."""
-    return _segment_pieces(c, a, b, ra, rb, dl, dr, pieces, mark, npc), total
-
-
 @nb.njit(cache=True, error_model="numpy")
-def _fold_pieces_now(rule_f, pieces, coefs, mark, values, npc, sums, out):
-    """:func:`_fold_pieces`, called (not inlined) by :func:`_careful_sized` before a segment could
-    overflow the record of pieces; returns 0, the record's new count.  A call, and outside
-    :func:`_segment_recorded`: inlined into it (until issue 3's session 23), its branch kept
-    numba's reference-count pruning from removing six increfs and decrefs of the record's arrays
-    at every segment (numba's optimised LLVM IR of ``ldpend.fast._careful_simd``)."""
-    _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
-    return 0
-
-
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, segment_f, rule_f):
+def careful_batch(minv_t, datas, nc, xn, tx, tw, p, ws):
     """Integrals over [-1, 1] of |P_c|^p for ``c < nc``, P_c the interpolant with monomial
     coefficients ``datas[c] @ minv_t``; the results go to ``ws[-1][:nc]`` (``ws``: :func:`workspace`).
 
@@ -717,28 +514,17 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
     piece whose end is a zero gets the Gauss--Jacobi weight there, and each piece is graded
     (:func:`_segment`) towards the nearest event beyond each of its ends (at distance ``w`` for
     a minimum at the end itself).  Each result depends on its own ``datas[c]`` only.
-
-    ``n``, ``nd``, ``nq``: ``xn.size``, ``datas.shape[1]`` and ``tx.shape[1]``, as arguments so
-    that a caller can pass them as constants: compiled for constant sizes (its loops then have
-    known trip counts, which LLVM unrolls and vectorizes), the quadrature of the fast mode took
-    13 % less time in issue 3, session 11 (``ldpend.fast._panels_6_8``; the ``fast_generic`` column of
-    ``benchmarks/fast_ld.py --part cost``).
-
-    ``start_f``: :func:`_start` (the coefficients and the scans) or :func:`_start_given`
-    (they are given, :func:`careful_given`); ``segment_f``: :func:`_segment_now` (each segment
-    integrated as it comes) or :func:`_segment_recorded` (the pieces recorded and integrated by
-    ``rule_f``, :func:`_fold_pieces`).  Functions passed at compile time, so that each inlined copy
-    holds one path (with branches on flags, the fast mode's kernel held both: a first fast-mode
-    call compiled for 197 s in issue 3's session 18, 67 s since session 19,
-    ``benchmarks/first_use.py``).
     """
-    coefs, scan, ev, items, n_items, fw, iw, rule_work, sx, pieces, mark, values, sums, out = ws
+    coefs, scan, ev, items, n_items, fw, iw, rule_work, sx, out = ws
+    n = xn.size
+    nd = datas.shape[1]
+    nq = tx.shape[1]
     n_pts = n + 2 + 2 * N_MARGIN
     for q in range(n_pts):
         sx[q] = _scan_point(xn, q)
     # the coefficients and the scans: P and P' at the scan points, and which intervals between them
-    # may hold an item (start_f: _start, or given)
-    start_f(minv_t, datas, nc, coefs, scan, sx, n, nd)
+    # may hold an item
+    _start(minv_t, datas, nc, coefs, scan, sx, n, nd)
     # The scan: each interval between scan points (split in two where _hidden_pair finds an
     # S-shape) gives at most one item, in order: a zero at its left end (a _KNOWN task), a
     # bracketed zero of P (a _ZERO task), or a minimum of |P| (a _DZERO task, listed as item
@@ -749,9 +535,9 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
     for c in range(nc):
         ni = 0
         mask = np.int64(scan[2 * n_pts, c])
-        while mask != 0:
-            q = cttz(mask)
-            mask &= mask - 1
+        for q in range(1, n_pts):
+            if not (mask >> q) & 1:
+                continue
             xa = sx[q - 1]
             fa = scan[q - 1, c]
             da = scan[n_pts + q - 1, c]
@@ -796,11 +582,7 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
     if nt2 > nt:
         _refine(coefs, nd, fw, iw, nt, nt2)
     # Per interpolant: the events, sorted, then the pieces between -1, the events inside the
-    # panel, and 1 (_segment_recorded: recorded, then integrated together, _fold_pieces; before the
-    # record could overflow, the pieces so far are integrated and folded in).
-    npc = 0
-    sums[0] = 0.0
-    sums[1] = 0.0
+    # panel, and 1.
     for c in range(nc):
         ne = 0
         for s in range(n_items[c]):
@@ -827,19 +609,12 @@ def _careful_sized(minv_t, datas, nc, xn, tx, tw, p, ws, n, nd, nq, start_f, seg
                 rb = _reach(ev, ne, b, True, False) == 0.0
                 dl = _reach(ev, ne, a, True, True)
                 dr = _reach(ev, ne, b, False, True)
-                if npc > pieces.shape[1] - _SEGMENT_PIECES:  # the record could overflow (_segment_now: npc 0)
-                    npc = _fold_pieces_now(rule_f, pieces, coefs, mark, values, npc, sums, out)
-                npc, total = segment_f(coefs, c, a, b, ra, rb, dl, dr, tx, tw, p, rule_work, nd, nq, pieces, mark,
-                                       values, sums, out, rule_f, npc, total)
+                total += _segment(coefs[c], tx, tw, a, b, ra, rb, dl, dr, p, rule_work, nd, nq)
             if b == 1.0:
                 break
             a = b
             q += 1
-        out[c] = total  # (recorded: 0 until _fold_pieces writes it)
-        if npc > 0:  # (recorded: the end of interpolant c)
-            mark[npc - 1] = 2
-    _fold_pieces(rule_f, pieces, coefs, mark, values, npc, sums, out)
-
+        out[c] = total
 
 @nb.njit(cache=True, error_model="numpy")
 def careful(minv_t, data, xn, tx, tw, p):

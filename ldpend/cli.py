@@ -98,9 +98,9 @@ def _parser():
     ind.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
     ind.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance σ_i")
     ind.add_argument("--p", type=_float("p"), default=0.5, help="exponent of the LD p-norm, 0 < p <= 1")
-    ind.add_argument("--mode", choices=["paper", "fast"], default="paper",
-                     help="LD computation: paper (LD as a 5th equation under DOP853's error control) or "
-                          "fast (Taylor integration of the flow, cusp-aware quadrature; ldpend.fast)")
+    ind.add_argument("--mode", choices=["fast", "paper"], default="fast",
+                     help="LD computation: fast (Taylor integration of the flow, cusp-aware quadrature; "
+                          "ldpend.fast) or paper (LD as a 5th equation under DOP853's error control)")
     ind.add_argument("--angles", choices=["wrapped", "raw"], default="wrapped",
                      help="error scale of the angles in paper mode (wrapped: |θ| capped at π; raw: as SciPy)")
     ind.add_argument("--chunk", type=int, default=None, help="points per batch written to the partial file")
@@ -176,7 +176,8 @@ def _parser():
     sw.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
     sw.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance")
     sw.add_argument("--p", type=_float("p"), default=0.5, help="LD exponent")
-    sw.add_argument("--mode", choices=["paper", "fast"], default="paper", help="LD computation mode")
+    sw.add_argument("--mode", choices=["fast", "paper"], default="fast",
+                    help="LD computation mode (fast: Taylor flow and cusp-aware quadrature; paper: the paper's DOP853)")
     sw.add_argument("--angles", choices=["wrapped", "raw"], default="wrapped", help="error scale of the angles")
     sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:port)")
     sw.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")

@@ -10,14 +10,15 @@ The forward LD of an initial condition :math:`\mathbf x_0` is
 with :math:`\mathbf f` Hamilton's vector field (:mod:`ldpend.model`), :math:`p = 1/2`
 and :math:`\tau = 700` in the paper.
 
+``mode="fast"`` (the default, :mod:`ldpend.fast`) integrates the smooth flow alone with a Taylor
+method and does the quadrature across the cusps: 1e-8-level LD at the paper's tolerance.
 ``mode="paper"`` computes it as the paper does: the integral is a fifth equation
 :math:`\mathcal L' = \sum_i |f_i|^p` integrated with the flow by DOP853 under the same
 adaptive error control (the LD is part of the error norm), the angles are integrated
 raw (unwrapped), and every trajectory is integrated on its own.  Its accuracy is
 limited by the square-root cusps of the integrand where a component of
 :math:`\mathbf f` vanishes: the LD of a regular orbit is good to only 1e-5--1e-3 relative at
-rtol 1e-8.  ``mode="fast"`` (:mod:`ldpend.fast`) integrates the smooth flow alone with a
-Taylor method and does the quadrature across the cusps: 1e-8-level LD at the same tolerance.
+rtol 1e-8.
 
 The paper does not say how its relative error control treated the angles, which wind to
 thousands of radians by τ = 700 at high energy.  With ``angles="raw"`` the error scale of
@@ -38,7 +39,8 @@ from . import _validate
 from .integrate import RHS_SIGNATURE, STATUS_MESSAGES, IntegrationError, solve_ensemble
 from .model import DoublePendulum, _energy_batch, rhs_kernel
 
-__all__ = ["lagrangian_descriptor", "ld_rhs", "LD_MODES", "ANGLE_MODES", "angle_scale_cap", "integrate_ld"]
+__all__ = ["lagrangian_descriptor", "ld_rhs", "LD_MODES", "ANGLE_MODES", "angle_scale_cap", "integrate_ld",
+           "convergence_table"]
 
 #: How the LD integral is computed: "fast" (:mod:`ldpend.fast`: Taylor integration of the flow
 #: alone, cusp-aware quadrature) or "paper" (a fifth equation under DOP853's error control).
@@ -86,7 +88,7 @@ def _check_common(pend, tau, p, rtol, atol, mode):
     return tau, p, rtol, atol
 
 
-def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="paper", angles="wrapped",
+def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="fast", angles="wrapped",
                  max_steps=1_000_000, pilot_of=None):
     """Integrate the LD of each state and return everything the callers need.
 
@@ -115,6 +117,8 @@ def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="
         from .fast import integrate_ld_fast
 
         return integrate_ld_fast(pend, states, tau, p, min(rtol, atol), max_steps=max_steps, pilot_of=pilot_of)
+    if pilot_of is not None:
+        raise ValueError("pilot_of applies to mode='fast' only")
     y0 = np.zeros((states.shape[0], 5))
     y0[:, :4] = states
     params = np.array([pend.alpha, pend.beta, p])
@@ -127,7 +131,7 @@ def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="
     return ld, fin4, stats, drift
 
 
-def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, *, mode="paper",
+def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, *, mode="fast",
                           angles="wrapped", max_steps=1_000_000, on_failure="raise"):
     r"""Forward Lagrangian descriptor :math:`\mathcal L_f` of each state (paper, section 3).
 
@@ -147,7 +151,8 @@ def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, 
         integrator runs one order above heyoka's own choice for it
         (:func:`ldpend.fast.heyoka_tolerance`).
     mode : {"fast", "paper"}
-        How the integral is computed (see the module docstring).
+        How the integral is computed (see the module docstring): ``"fast"`` (the default) or the
+        paper's procedure, ``"paper"``.
     angles : {"wrapped", "raw"}
         Error scale of the angles in the paper's mode (see the module docstring); the fast mode
         integrates (cos θ, sin θ) and has no winding angles.
@@ -176,3 +181,26 @@ def lagrangian_descriptor(pend, states, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, 
 
         warnings.warn(msg + "; their LD is NaN", RuntimeWarning, stacklevel=2)
     return ld
+
+
+def convergence_table(pend, states, rtols=(1e-8, 1e-10, 1e-12), tau=700.0, p=0.5):
+    """LD of each state by both modes at each tolerance, and its relative error from the converged
+    reference :func:`ldpend.fast.reference_ld`.
+
+    Returns a DataFrame with columns ``state, mode, rtol, LD, rel_error``.
+    """
+    import pandas as pd
+
+    from .fast import REFERENCE_TOL, reference_ld
+
+    states = _validate.states_2d("states", states)
+    ref = reference_ld(pend, states, tau=tau, p=p)
+    rows = []
+    for mode in ("paper", "fast"):
+        for rtol in rtols:
+            ld = lagrangian_descriptor(pend, states, tau=tau, p=p, mode=mode, rtol=rtol, atol=rtol)
+            for i in range(states.shape[0]):
+                rows.append({"state": i, "mode": mode, "rtol": rtol, "LD": ld[i], "rel_error": abs(ld[i] / ref[i] - 1)})
+    for i in range(states.shape[0]):
+        rows.append({"state": i, "mode": "reference", "rtol": REFERENCE_TOL, "LD": ref[i], "rel_error": 0.0})
+    return pd.DataFrame(rows)

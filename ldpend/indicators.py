@@ -78,7 +78,7 @@ def indicators_from_ld(ld0, ld_nb, spacing, valid=None):
 
 
 def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-8, atol=1e-8, *,
-                     p=0.5, mode="paper", angles="wrapped", max_steps=1_000_000, progress=False,
+                     p=0.5, mode="fast", angles="wrapped", max_steps=1_000_000, progress=False,
                      chunk_size=None):
     r"""LD and the chaos indicators D, R, C, S for points (theta1, p1) of Σ(H0).
 
@@ -101,12 +101,13 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
     spacing : float
         Neighbour distance :math:`\sigma_i` (paper: 1e-4).
     rtol, atol : float
-        DOP853 tolerances (paper: 1e-8).
+        Tolerances (paper: 1e-8; :func:`ldpend.lagrangian_descriptor`).
     p : float
         LD exponent (paper: 1/2).
-    mode : {"paper", "fast"}
-        LD computation mode (:func:`ldpend.lagrangian_descriptor`).  With ``"fast"`` the column
-        ``nfev`` counts Taylor steps instead of right-hand-side evaluations.
+    mode : {"fast", "paper"}
+        LD computation mode (:func:`ldpend.lagrangian_descriptor`; ``"fast"`` the default, ``"paper"``
+        the paper's procedure).  With ``"fast"`` the column ``nfev`` counts Taylor steps instead of
+        right-hand-side evaluations.
     angles : {"wrapped", "raw"}
         Error scale of the angles (:mod:`ldpend.descriptors`).
     progress : bool

@@ -97,7 +97,7 @@ class SweepSettings:
     atol: float = 1e-8
     spacing: float = 1e-4
     p: float = 0.5
-    mode: str = "paper"
+    mode: str = "fast"
     angles: str = "wrapped"
     n_points: int = 400
     chunk_size: int = 50

@@ -1,4 +1,4 @@
-"""Test data shared by the careful quadrature's tests (tests/test_fast.py, tests/test_simd.py)."""
+"""Test data for the careful quadrature's tests (tests/test_fast.py)."""
 
 import numpy as np
 

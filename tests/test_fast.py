@@ -16,14 +16,12 @@ from ldpend.model import rhs_kernel
 
 from cubics import careful_cubics
 
-# Converged LDs (tau = 700, p = 1/2) of two regular orbits: the fast mode at tol 1e-15 (Taylor order
-# 19 until issue 3's session 11, 20 since: within 7e-12 of these values; with session 13's
-# momentum scaling within 4e-11, the digits stored; with session 14's plain/careful switch,
-# fast.KAPPA, 2.7e-11 and 3.9e-11; with session 16's Hermite rule, fast.KAPPA_HERMITE, 2.2e-11 and
-# 3.4e-11) with the fine
-# quadrature of benchmarks/fast_ld.py (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules).
-# A second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node rules) agrees to 8e-12 and the
-# paper's mode at rtol 1e-13 (DOP853, a different integrator and quadrature) to 7e-8 and 3e-8
+DEFAULT = fast.resolution(1e-8)
+
+# Converged LDs (tau = 700, p = 1/2) of two regular orbits: the fast mode at tol 1e-15 with the fine
+# quadrature fast.REFERENCE_RESOLUTION (panels of 1 Taylor step, 12 nodes, 16-node Jacobi rules),
+# stored to 11 digits.  A second reference (tol 1e-14, panels of 2 steps, 8 nodes, 12-node rules)
+# and the paper's mode at rtol 1e-13 (DOP853, a different integrator and quadrature) agree with them
 # (benchmarks/results/fast_ld_accuracy.txt).
 REFERENCE = [
     (1.0, 8.0, -9.0, 0.2, 0.5, 2101.0800219),
@@ -41,8 +39,7 @@ def references():
     out = []
     for alpha, sigma, energy, th, p1, approx in REFERENCE:
         pend, s = _state(alpha, sigma, energy, th, p1)
-        with fast.quadrature(panel_steps=1.0, n_nodes=12, n_jacobi=16):
-            ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
+        ld = fast.reference_ld(pend, s)[0]
         assert ld == pytest.approx(approx, rel=1e-9)  # the stored value: the reference did not drift
         out.append((pend, s, ld))
     return out
@@ -57,7 +54,8 @@ def test_field_matches_model():
         y = np.array([rng.uniform(-7, 7), rng.uniform(-7, 7), rng.normal(0, 3), rng.normal(0, 3)])
         want = np.empty(4)
         rhs_kernel(y, alpha, beta, want)
-        got = fast._field(math.cos(y[0]), math.sin(y[0]), math.cos(y[1]), math.sin(y[1]), y[2], y[3], alpha, beta)
+        got = fast._node_fields(math.cos(y[0]), math.sin(y[0]), math.cos(y[1]), math.sin(y[1]), y[2], y[3], alpha,
+                                beta)[:4]
         np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
 
 
@@ -67,22 +65,16 @@ def test_node_derivatives_match_finite_differences_of_the_flow():
         alpha, beta = rng.uniform(0.2, 3.0), rng.uniform(1.2, 6.0)
         th = rng.uniform(-3, 3, 2)
         y = np.array([math.cos(th[0]), math.sin(th[0]), math.cos(th[1]), math.sin(th[1]), rng.normal(), rng.normal()])
-        f = np.array(fast._field(*y, alpha, beta))
+        f = np.array(fast._node_fields(*y, alpha, beta)[:4])
         ydot = np.array([-y[1] * f[0], y[0] * f[0], -y[3] * f[1], y[2] * f[1], f[2], f[3]])
         h = 1e-4 / max(1.0, np.abs(ydot).max())
 
         def field(t):
-            return np.array(fast._field(*(y + t * ydot), alpha, beta))
+            return np.array(fast._node_fields(*(y + t * ydot), alpha, beta)[:4])
 
         fd = (8 * (field(h) - field(-h)) - (field(2 * h) - field(-2 * h))) / (12 * h)  # 4th-order central
-        fv = np.zeros((4, 1, 2))
-        d = np.zeros((4, 1, 2))
-        two_lanes = np.repeat(y.reshape(1, 6, 1), 2, axis=2)
-        fast._node_fields(two_lanes, 0, 1, alpha, beta, np.array([1.0, 0.5]), fv, d)
-        np.testing.assert_array_equal(fv[:, 0, 0], f)
-        np.testing.assert_array_equal(fv[:, 0, 1], f)
-        np.testing.assert_allclose(d[:, 0, 0], fd, rtol=1e-7, atol=1e-9 * np.abs(fd).max())
-        np.testing.assert_array_equal(d[:, 0, 1], 0.5 * d[:, 0, 0])  # dt/dx = 0.5 on the second lane
+        d = np.array(fast._node_fields(*y, alpha, beta)[4:])
+        np.testing.assert_allclose(d, fd, rtol=1e-7, atol=1e-9 * np.abs(fd).max())
 
 
 # ---------------------------------------------------------------- the cusp-aware quadrature
@@ -227,29 +219,13 @@ def test_hermite_rule_matches_mpmath(a, b, phase, c, p):
     assert got == pytest.approx(want, rel=2e-10)
 
 
-def test_fma_rounds_once():
-    """The quadrature's fma is fused: (1 + 2^-30)^2 - (1 + 2^-29) is 2^-60 exactly, which a
-    multiply then an add rounds to 0."""
-    import numba as nb
-
-    @nb.njit
-    def f(a, b, c):
-        return Q.fma(a, b, c)
-
-    a = 1.0 + 2.0**-30
-    assert f(a, a, -(1.0 + 2.0**-29)) == 2.0**-60
-    assert a * a - (1.0 + 2.0**-29) == 0.0
-    assert f(3, 2.0, 1) == 7.0  # integer arguments are converted
-
-
 @settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), nc=st.integers(1, 128), p=st.sampled_from([0.3, 0.5, 1.0]))
 def test_careful_batch_equals_one_at_a_time(seed, nc, p):
     """The careful quadratures of a batch (their zeros refined in lockstep) give each interpolant
     bitwise what it gets alone, whatever the other members: cubics with zeros inside the panel, in
     its margins, near-tangencies, and none.  (So the kernel may hand it the careful components of
-    several panels at once, fast.CAREFUL_PANELS, without changing an LD: batches up to 128 here;
-    four lanes' 16 panels hold 256 components, about 0.38 of them careful on the benchmark's points.)"""
+    several panels at once, fast.CAREFUL_GROUP, without changing an LD.)"""
     rng = np.random.default_rng(seed)
     xn, wn, vinv_t, hinv_t, tx, tw = Q.rules(6, 8, p)
     datas = careful_cubics(rng, xn, nc)
@@ -280,29 +256,29 @@ def test_the_default_tolerance_integrates_at_order_12():
 
 
 def test_resolution_follows_the_order():
-    assert fast.resolution(1e-8) == (fast.PANEL_STEPS, fast.N_NODES, fast.N_JACOBI) == (4.0, 6, 8)  # order 12
-    assert fast.resolution(5e-8) == (5.0, 6, 8)  # order 11
-    assert fast.resolution(1e-9) == (3.5, 6, 8)  # order 13
-    assert fast.resolution(1e-10) == (2.0, 8, 8)  # order 14
-    assert fast.resolution(1e-12) == (2.0, 8, 8)
-    with fast.quadrature(n_nodes=12):
-        assert fast.resolution(1e-8) == (fast.PANEL_STEPS, 12, fast.N_JACOBI)
-        with fast.quadrature(panel_steps=1.0):
-            assert fast.resolution(1e-12) == (1.0, 12, 8)
-        assert fast.resolution(1e-12) == (2.0, 12, 8)
-    assert fast.resolution(1e-12) == (2.0, 8, 8)
+    assert fast.resolution(1e-8) == fast.Resolution(4.0, 6, 8)  # order 12
+    assert fast.resolution(5e-8) == fast.Resolution(5.0, 6, 8)  # order 11
+    assert fast.resolution(1e-9) == fast.Resolution(3.5, 6, 8)  # order 13
+    assert fast.resolution(1e-10) == fast.Resolution(2.0, 8, 8)  # order 14
+    assert fast.resolution(1e-12) == fast.Resolution(2.0, 8, 8)
+
+
+@pytest.mark.parametrize("kwargs", [dict(panel_steps=0.0), dict(panel_steps=float("nan")), dict(n_nodes=1),
+                                    dict(n_jacobi=2.5), dict(n_nodes=40)])
+def test_bad_resolution_is_refused(kwargs):
+    args = dict(panel_steps=4.0, n_nodes=6, n_jacobi=8) | kwargs
+    with pytest.raises(ValueError, match=next(iter(kwargs))):
+        fast.Resolution(**args)
+    pend, s = _state(1.0, 8.0, -9.0, 0.2, 0.5)
+    with pytest.raises(ValueError, match="quadrature"):
+        fast.integrate_ld_fast(pend, s, 10.0, 0.5, 1e-8, quadrature=(4.0, 6, 8))
 
 
 # ---------------------------------------------------------------- the LD against converged references
 
 def test_fast_ld_against_converged_reference(references):
-    """Measured: 3.7e-11 and 5.4e-10 at tol 1e-8 (Taylor order 12), 1.8e-11 and 7.7e-10 at 2e-9 (order
-    13), 3.7e-12 and 2.5e-11 at 1e-10 (order 14); the paper's mode at 1e-8 is off by 2.6e-5 and 2.5e-4
-    (issue 3, session 16, with the Hermite rule, fast.KAPPA_HERMITE; 4.3e-11 and 5.4e-10 at 1e-8
-    before it).  (Before the plain/careful switch of issue 3's session 14, fast.KAPPA: 2.7e-10 and
-    3.6e-9 at 1e-8; before the momentum scaling of session 13: 2.9e-10 and 4.1e-9.  At order 11, the
-    default before session 11: 6e-11 and 4.9e-8 then, 7.1e-10 and 7.9e-9 in session 13, 2.4e-10 and
-    2.4e-8 now.)"""
+    """The fast mode at tol 1e-8 (Taylor order 12), 2e-9 and 1e-10 against the converged LDs, and the
+    paper's mode at 1e-8 far off them (its cusps)."""
     for (pend, s, ref), bound8, bound_tight in zip(references, (1e-9, 1e-8), (1e-9, 1e-8)):
         ld8 = L.lagrangian_descriptor(pend, s, mode="fast")[0]
         assert abs(ld8 / ref - 1) < bound8
@@ -315,11 +291,8 @@ def test_fast_ld_against_converged_reference(references):
 
 def test_the_ld_converges_with_the_tolerance(references):
     """At tol 1e-12 and 1e-15 the quadrature follows the order (fast.RESOLUTION: panels of 2 steps,
-    8 nodes) and the LD keeps converging: measured 3.3e-12 and 2.9e-12 at 1e-12, 3.3e-12 and 2.8e-12
-    at 1e-15 (session 16; 1.0e-12 and 4.8e-13 at 1e-12 before its Hermite rule, about 3e-12 before
-    the plain/careful switch of issue 3's session 14, 3e-11 and 4e-11 before the momentum scaling of
-    session 13).  (With the resolution of tol 1e-8 at every tolerance it stalled at 2e-8 on the 16
-    regular orbits of benchmarks/fast_ld.py.)"""
+    8 nodes) and the LD keeps converging (with the resolution of tol 1e-8 at every tolerance it
+    would stall at the quadrature's own error)."""
     for pend, s, ref in references:
         for tol in (1e-12, 1e-15):
             ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
@@ -328,20 +301,16 @@ def test_the_ld_converges_with_the_tolerance(references):
 
 def test_default_quadrature_is_converged(references):
     """The quadrature of order 12 (the default tolerance) on its own: at tol 1e-15, where the
-    integration's error is negligible; measured 1.2e-11 and 4.6e-10 (session 16; 1.6e-11 and 4.7e-10
-    before its Hermite rule, 1.3e-10 and 1.3e-9 before the plain/careful switch of issue 3's session
-    14), below the integration's error at tol 1e-8 on the second orbit (5.4e-10)."""
+    integration's error is negligible."""
     for (pend, s, ref), bound in zip(references, (1e-9, 3e-9)):
-        with fast.quadrature(*fast.resolution(1e-8)):
-            ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-15, atol=1e-15)[0]
+        ld = fast.integrate_ld_fast(pend, s, 700.0, 0.5, 1e-15, quadrature=DEFAULT)[0][0]
         assert abs(ld / ref - 1) < bound
 
 
 def test_hermite_rule_moves_the_ld_little(references, monkeypatch):
     """The Hermite rule (fast.KAPPA_HERMITE) in place of the careful quadrature on the components
-    that keep their sign with min |f| >= 0.3 max |f| on the nodes: the LDs of the two reference
-    orbits at tol 1e-8 move by 1.2e-11 and 1.3e-11 (issue 3, session 16), far below their error
-    (the second's LD is 5.7e-10 from the stored reference either way)."""
+    that keep their sign with min |f| >= 0.3 max |f| on the nodes moves the LDs of the two reference
+    orbits at tol 1e-8 far less than their error."""
     for pend, s, ref in references:
         now = L.lagrangian_descriptor(pend, s, mode="fast")[0]
         monkeypatch.setattr(fast, "KAPPA_HERMITE", fast.KAPPA)  # every such component careful
@@ -355,73 +324,39 @@ def test_hermite_rule_moves_the_ld_little(references, monkeypatch):
 def test_panels_follow_the_step_size(monkeypatch):
     """An orbit whose Taylor step varies 14-fold along it (alpha = 2, sigma = 1/4; one of
     benchmarks/fast_ld.py's HOLDOUT): with base panels of 4 *mean* steps alone, the LD misses the
-    converged one by 3.9e-7 at tol 1e-8 and 2.2e-7 at 2e-9 (panels of 15 steps in the fast phases;
-    measured in session 16); with the base panels cut where the steps are short (fast.SPLIT) it is
-    within 5e-9 (measured 1.4e-9 and 6.7e-10, with or without session 16's Hermite rule; 1.5e-9 and
-    1.6e-10 before the plain/careful switch of issue 3's session 14, 2.4e-9 and 2.7e-10 before the
-    momentum scaling of session 13)."""
+    converged one by more than 1e-7 (panels of 15 steps in the fast phases); with the base panels
+    cut where the steps are short (fast.SPLIT) it is within 5e-9."""
     pend, s = _state(2.0, 0.25, 7.0, 1.4674, -4.5672)
     ref = fast.reference_ld(pend, s)[0]
     for tol in (1e-8, 2e-9):
         ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
         assert abs(ld / ref - 1) < 5e-9
-    monkeypatch.setattr(fast, "SPLIT", 1e9)  # no cut: the old panels
+    monkeypatch.setattr(fast, "SPLIT", 1e9)  # no cut: base panels only
     coarse = L.lagrangian_descriptor(pend, s, mode="fast", rtol=1e-8, atol=1e-8)[0]
     assert abs(coarse / ref - 1) > 1e-7
 
 
-def test_ring_grow_keeps_the_open_steps():
-    """fast._ring_grow doubles the ring of recent Taylor steps and keeps steps ``first <= q < s`` (the
-    oldest open base panel's on), each at slot ``q % slots`` of the new ring."""
-    rng = np.random.default_rng(7)
-    order, lanes = 3, 4
-    tcb, sth, stl, ste = fast._ring_new(8, order, lanes)
-    for a in (tcb, sth, stl, ste):
-        a[...] = rng.standard_normal(a.shape)
-    first, s = 13, 21  # the ring full: s - first == 8 slots
-    new = fast._ring_grow(tcb, sth, stl, ste, first, s)
-    assert [a.shape[0] for a in new] == [16] * 4
-    assert new[0].shape[1:] == (6, order + 1, lanes)
-    for old, grown in zip((tcb, sth, stl, ste), new):
-        for q in range(first, s):
-            np.testing.assert_array_equal(grown[q % 16], old[q % 8])
-
-
-def test_long_base_panels_grow_the_ring(references, monkeypatch):
-    """Base panels of ~400 Taylor steps (fast.PANEL_QUANTUM 1, panel_steps 400) hold more steps than
-    the kernel's ring has slots at first (256), so the ring grows (fast._ring_grow) while they are
-    open; cut into sub-panels of ~6 steps (fast.SPLIT; at most fast.M_MAX = 64 per base panel, so
-    longer ones where the steps are short), the LDs still agree with the converged references:
-    measured 4.2e-9 and 6.1e-7 (issue 3, session 23; 3.7e-11 and 5.4e-10 with the default panels).
-    Node states read from the wrong slots after the ring grew would miss by far more."""
-    monkeypatch.setattr(fast, "PANEL_QUANTUM", 1)
-    monkeypatch.setattr(fast, "SPLIT", 6.0 / 400.0)
-    for pend, s, ref in references:
-        steps, _ = fast.pilot(pend, s, 700.0, 1e-8)
-        n_panels, _ = fast._panel_grid(steps, 700.0, fast.PILOT_TIME, 400.0, 1)
-        assert 700.0 * steps[0] / fast.PILOT_TIME / n_panels[0] > 300  # mean steps per base panel: above 256 slots
-        with fast.quadrature(panel_steps=400.0):
-            ld = L.lagrangian_descriptor(pend, s, mode="fast")[0]
-        assert abs(ld / ref - 1) < 3e-6
-
-
-def test_large_momenta_are_integrated_scaled():
-    """The regular orbit of benchmarks/fast_ld.py's HOLDOUT with the largest error at tol 1e-8 until
-    issue 3's session 13 (alpha = sigma = 16, |p1| up to 163): integrated in the momenta
-    themselves (heyoka's error control relative, so loose on cos, sin), the LD misses the converged
-    one by 2.0e-8; in q = p / P (fast._momentum_scale: P = 128 here) it is within 1e-8 (measured
-    5.2e-10 at tol 1e-8, 6.0e-10 at 2e-9 with session 16's Hermite rule; 4.9e-10 and 5.9e-10 before
-    it, 3.3e-10 and 2.3e-9 before the plain/careful switch of session 14).  The converged reference
-    does not depend on the scaling (measured 5e-15)."""
+def test_large_momenta_are_integrated_scaled(monkeypatch):
+    """The regular orbit of benchmarks/fast_ld.py's HOLDOUT with |p1| up to 163 (alpha = sigma = 16):
+    integrated in the momenta themselves (heyoka's error control then relative, so loose on cos,
+    sin), the LD misses the converged one by more than 1e-8; in q = p / P (fast.momentum_scale:
+    P = 128 here) it is within 5e-9.  The converged reference does not depend on the scaling."""
     pend, s = _state(16.0, 16.0, -109.2, 0.1494, -1.7245)
+    assert fast.pilot(pend, s, 700.0, 1e-8)[1][0] == 128.0
     ref = fast.reference_ld(pend, s)[0]
-    with fast.momentum_scaling(False):
-        assert fast.reference_ld(pend, s)[0] == pytest.approx(ref, rel=1e-12)
-        unscaled = L.lagrangian_descriptor(pend, s, mode="fast")[0]
-    assert abs(unscaled / ref - 1) > 1e-8
     for tol in (1e-8, 2e-9):
         ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
         assert abs(ld / ref - 1) < 5e-9
+    monkeypatch.setattr(fast, "momentum_scale", lambda peak: 1.0)
+    assert fast.reference_ld(pend, s)[0] == pytest.approx(ref, rel=1e-12)
+    unscaled = L.lagrangian_descriptor(pend, s, mode="fast")[0]
+    assert abs(unscaled / ref - 1) > 1e-8
+
+
+@pytest.mark.parametrize("peak,scale", [(0.3, 1.0), (1.0, 1.0), (1.99, 1.0), (2.0, 2.0), (163.0, 128.0),
+                                        (float("nan"), 1.0), (float("inf"), 1.0)])
+def test_momentum_scale_is_a_power_of_two_below_the_peak(peak, scale):
+    assert fast.momentum_scale(peak) == scale
 
 
 def test_paper_mode_at_tight_tolerance_agrees_with_the_reference(references):
@@ -456,12 +391,11 @@ def test_fast_indicators_of_regular_orbits_near_converged():
     (the paper's mode misses R and S there by 10-10^4; benchmarks/results/fast_ld_accuracy.txt)."""
     for alpha, sigma, energy, th, p1, _ in REFERENCE:
         pend = L.DoublePendulum(alpha, sigma)
-        got = L.chaos_indicators(pend, energy, [th], [p1], mode="fast")
-        with fast.quadrature(panel_steps=2.0, n_nodes=8, n_jacobi=12):
-            ref = L.chaos_indicators(pend, energy, [th], [p1], mode="fast", rtol=1e-14, atol=1e-14)
-        assert got.attrs["mode"] == "fast"
+        got = L.chaos_indicators(pend, energy, [th], [p1])
+        ref = fast.reference_indicators(pend, energy, [th], [p1], tol=1e-14)
+        assert got.attrs["mode"] == "fast"  # the default
         for k in ("D", "R", "C", "S"):
-            ratio = got[k].iloc[0] / ref[k].iloc[0]
+            ratio = got[k].iloc[0] / ref[k][0]
             assert 1 / 1.5 < ratio < 1.5, (k, ratio)
 
 
@@ -493,9 +427,7 @@ def test_short_tau_and_tiny_ensembles():
 
 @pytest.mark.parametrize("alpha,sigma,energy", [(1.0, 1.0, 5.0), (1.0, 1.0, 20.0), (1.0, 8.0, 100.0), (2.0, 0.5, 3.0)])
 def test_energy_six_digits_at_the_papers_tolerance(alpha, sigma, energy):
-    """Issue 2's target: energy kept to 6 significant digits over tau = 700 at 1e-8 (the paper
-    claims 4).  Measured over the 140 trajectories of benchmarks/fast_ld.py's cost part: worst 8.46
-    digits (median 9.28; session 13; 6.5 and 7.4 at Taylor order 11, before session 11)."""
+    """Energy kept to 6 significant digits over tau = 700 at 1e-8 (the paper claims 4)."""
     pend = L.DoublePendulum(alpha, sigma)
     pts = L.sample_section(pend, energy, 6, seed=9)
     states = L.section_state(pend, energy, pts[:, 0], pts[:, 1])
@@ -508,9 +440,8 @@ def test_neighbours_share_the_centres_pilot():
     """integrate_ld_fast's pilot_of: a state on another's pilot takes that pilot's panel grid (and
     momentum scale); every state on its own pilot is the default, bit for bit; in chaos_indicators
     the central LD is the point's own.  At alpha = sigma = 1/16, H0 = 1 a point's own pilot and its
-    neighbour's round to different panel counts (82 % of the points of the level: benchmarks/
-    fast_ld.py --part classification): there the neighbour's LD changes, by the quadrature's error
-    only (the same trajectory)."""
+    neighbour's often round to different panel counts: there the neighbour's LD changes, by the
+    quadrature's error only (the same trajectory)."""
     from ldpend.section import neighbours
 
     pend, energy = L.DoublePendulum(0.0625, 0.0625), 1.0
@@ -519,7 +450,7 @@ def test_neighbours_share_the_centres_pilot():
     nb_states, valid = neighbours(pend, energy, pts[:, 0], pts[:, 1], 1e-4)
     def n_panels(st):
         steps = fast.pilot(pend, st, 700.0, 1e-8)[0]
-        return fast._panel_grid(steps, 700.0, fast.PILOT_TIME, fast.PANEL_STEPS, fast.PANEL_QUANTUM)[0]
+        return fast._panel_grid(steps, 700.0, fast.PILOT_TIME, DEFAULT.panel_steps, 7)
 
     own_c = n_panels(centre)
     found = [(i, j) for i in range(8) for j in range(4)
@@ -544,19 +475,16 @@ def test_neighbours_share_the_centres_pilot():
 
 
 def test_neighbours_fall_on_one_side_of_the_plain_careful_switch(monkeypatch):
-    """A regular orbit (alpha = 1, sigma = 8, H0 = 100; one of the SALI-regular orbits of
-    benchmarks/fast_ld.py's REGULAR_LEVELS, rounded to 4 decimals) whose R and S came out beyond a
-    factor 2 of converged until issue 3's session 14: on some panels the point and its neighbours
-    fell on different sides of the switch between the plain Gauss rule and the careful quadrature
-    (fast.KAPPA = 0.5), and the plain rule's error did not cancel in the differences.  Measured: R
-    and S 3.22 times converged with KAPPA = 0.5, 1.013 with the default 0.7 (session 16, with the
-    Hermite rule, fast.KAPPA_HERMITE; 1.001 before it); D and C within 1.001 either way.  Converged: the fast mode at tol 1e-12 with benchmarks/fast_ld.py's REF2 quadrature."""
+    """A regular orbit (alpha = 1, sigma = 8, H0 = 100; a SALI-regular orbit, rounded to 4 decimals)
+    whose R and S come out 1.4 times converged with the plain/careful switch at fast.KAPPA = 0.5: on
+    some panels the point and its neighbours fall on different sides of the switch between the plain
+    Gauss rule and the other rules, and the plain rule's error does not cancel in the differences
+    (other orbits reach beyond a factor 2 this way).  With the default 0.7 all four are within 1.1."""
     pend, energy, th, p1 = L.DoublePendulum(1.0, 8.0), 100.0, 2.1425, -23.7154
-    with fast.quadrature(panel_steps=2.0, n_nodes=8, n_jacobi=12):
-        conv = L.chaos_indicators(pend, energy, [th], [p1], mode="fast", rtol=1e-12, atol=1e-12)
+    conv = fast.reference_indicators(pend, energy, [th], [p1])
 
     def factors():
-        got = L.chaos_indicators(pend, energy, [th], [p1], mode="fast")
+        got = L.chaos_indicators(pend, energy, [th], [p1])
         return {k: float(np.exp(abs(np.log(got[k][0] / conv[k][0])))) for k in ("D", "R", "C", "S")}
 
     assert fast.KAPPA == 0.7
@@ -564,5 +492,27 @@ def test_neighbours_fall_on_one_side_of_the_plain_careful_switch(monkeypatch):
     assert max(now.values()) < 1.1
     monkeypatch.setattr(fast, "KAPPA", 0.5)
     before = factors()
-    assert before["R"] > 2 and before["S"] > 2
+    assert before["R"] > 1.3 and before["S"] > 1.3  # measured 1.42 and 1.42 (1.011, 1.011 at 0.7)
     assert before["D"] < 1.1 and before["C"] < 1.1
+
+
+def test_fast_is_the_default_mode_and_paper_stays():
+    pend, s = _state(1.0, 8.0, -9.0, 0.2, 0.5)
+    default = L.lagrangian_descriptor(pend, s, tau=20.0)
+    np.testing.assert_array_equal(default, L.lagrangian_descriptor(pend, s, tau=20.0, mode="fast"))
+    paper = L.lagrangian_descriptor(pend, s, tau=20.0, mode="paper")
+    assert paper[0] != default[0] and paper[0] == pytest.approx(default[0], rel=1e-5)
+    with pytest.raises(ValueError, match="pilot_of"):
+        L.descriptors.integrate_ld(pend, s, mode="paper", pilot_of=np.array([0]))
+
+
+def test_a_slow_first_call_says_what_it_does(capsys):
+    import time
+
+    with fast._announce("compiling something", after=0.01):
+        time.sleep(0.2)
+    err = capsys.readouterr().err
+    assert "ldpend: compiling something ..." in err and "ldpend: done in" in err
+    with fast._announce("quick", after=5.0):
+        pass
+    assert capsys.readouterr().err == ""

@@ -14,7 +14,7 @@ def test_ldpend_kernels_use_the_package_stamp():
 
     package = os.path.realpath(os.path.dirname(ldpend.__file__))
     # jitted functions of two modules and a cfunc of a third
-    for kernel in (fast._panels, integrate._integrate, descriptors.ld_rhs):
+    for kernel in (fast._quadrature, integrate._integrate, descriptors.ld_rhs):
         locator = kernel._cache._impl.locator
         assert isinstance(locator, _numba_cache._PackageStamp), type(locator)
         assert locator.get_source_stamp() == ("package-digest", _numba_cache.package_digest(package),
