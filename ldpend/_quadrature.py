@@ -92,7 +92,7 @@ def hermite_gauss(n_nodes: int):
     hx_t = np.linalg.solve(_hermite_conditions(xn).T, (y[:, None] ** np.arange(2 * n_nodes)).T)
     return np.ascontiguousarray(hx_t), hw
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def powp(a, p):
     """``|a|**p`` with the common exponents done cheaply."""
     a = abs(a)
@@ -102,7 +102,7 @@ def powp(a, p):
         return a
     return a**p
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def horner(c, x, nd):
     """The polynomial with the monomial coefficients ``c[:nd]`` (ascending) at ``x``."""
     r = 0.0
@@ -110,7 +110,7 @@ def horner(c, x, nd):
         r = r * x + c[k]
     return r
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def horner_d(c, x, nd):
     """The derivative of the polynomial ``c[:nd]`` at ``x``."""
     r = 0.0
@@ -118,7 +118,7 @@ def horner_d(c, x, nd):
         r = r * x + k * c[k]
     return r
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def horner_d2(c, x, nd):
     """The second derivative of the polynomial ``c[:nd]`` at ``x``."""
     r = 0.0
@@ -132,7 +132,7 @@ _TC, _TKIND, _TACT, _MTASK = range(4)
 #: Task kinds: a zero of P, a zero of P' (a minimum of |P|), an event already known (a zero at a scan point).
 _ZERO, _DZERO, _KNOWN = 0, 1, 2
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True)
 def _task(fw, iw, t, c, kind, a, b, fa, fb):
     """Task ``t`` of :func:`_refine`: a zero of kind ``kind`` of interpolant ``c`` in [a, b] (its
     output is ``a`` until refined: the zero itself for a ``_KNOWN`` task, with ``a = b``); the
@@ -148,7 +148,7 @@ def _task(fw, iw, t, c, kind, a, b, fa, fb):
     if kind != _KNOWN:
         fw[_TX0, t] = a - fa * (b - a) / (fb - fa)
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _refine(coefs, nd, fw, iw, t0, t1):
     """Refine the bracketed zeros of tasks ``t0 <= t < t1`` (kind ``_ZERO``: of P, ``_DZERO``: of P';
     ``_KNOWN`` tasks are skipped), P the polynomial of row ``iw[_TC, t]`` of ``coefs``, bracket
@@ -233,7 +233,7 @@ def _refine(coefs, nd, fw, iw, t0, t1):
     for u in range(na):
         out[act[u]] = xs[act[u]]
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _rule(coef, tx, tw, k, a, b, p, work, nd, nq):
     """Rule ``k`` of :func:`rules` (``nq`` nodes) applied to |P|^p on [a, b], P the polynomial
     ``coef[:nd]`` (Horner run across the nodes at once)."""
@@ -251,7 +251,7 @@ def _rule(coef, tx, tw, k, a, b, p, work, nd, nq):
         s = tw[k, m] * powp(work[1, m], p) + s
     return half * s
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _segment(coef, tx, tw, a, b, ra, rb, dl, dr, p, work, nd, nq):
     """Integral of |P|^p on [a, b].
 
@@ -302,7 +302,7 @@ def _add_event(ev, ne, x, w):
     ev[1, q] = w
     return ne + 1
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _scan_point(xn, q):
     """Point q of the scan: N_MARGIN + 1 points on [-1 - ETA, -1], the nodes, N_MARGIN + 1 on [1, 1 + ETA]."""
     n = xn.size
@@ -312,7 +312,7 @@ def _scan_point(xn, q):
         return xn[q - N_MARGIN - 1]
     return 1.0 + (q - N_MARGIN - n - 1) * (ETA / N_MARGIN)
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _reach(ev, ne, x, left, skip_zero_at_x):
     """Distance from ``x`` to the nearest event on its left (``left``) or right: |x - x_e| for a
     zero, the distance to the complex zero, hypot(x - x_e, w_e), for a near-zero minimum."""
@@ -328,20 +328,20 @@ def _reach(ev, ne, x, left, skip_zero_at_x):
         d = min(d, abs(dx) if we == 0.0 else math.sqrt(dx * dx + we * we))
     return d
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _ch(fa, da, fb, db, h):
     """``c h``, ``c`` the coefficient of s (1 - s) in the derivative of the cubic Hermite
     interpolant of (fa, da, fb, db) on an interval of width ``h`` (:func:`_hidden_pair`)."""
     return 6.0 * (fb - fa) - 3.0 * (da + db) * h
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _s_shape_possible(fa, da, fb, db, h):
     """:func:`_hidden_pair`'s first test on a scan interval of width ``h`` (no division: it runs
     on every interval): P' keeps its sign at both ends, but the cubic's derivative may not."""
     ch = _ch(fa, da, fb, db, h)
     return (da * db > 0.0) & (ch * da < 0.0) & (abs(db - da) * h < abs(ch))
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _hidden_pair(xa, fa, da, xb, fb, db):
     """Where to split the scan interval [xa, xb] when P' may vanish twice inside it (NaN if not).
 
@@ -363,7 +363,7 @@ def _hidden_pair(xa, fa, da, xb, fb, db):
         return np.nan
     return xa + s * (xb - xa)
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _cubic_zero(xa, fa, da, xb, fb, db, x_secant):
     """A first iterate for the zero of P in [xa, xb] (P(xa), P(xb) of opposite signs): two Newton
     steps, from the secant point, on the cubic Hermite interpolant of (fa, da, fb, db), which
@@ -381,7 +381,7 @@ def _cubic_zero(xa, fa, da, xb, fb, db, x_secant):
         s = s - val / der if der != 0.0 else -1.0
     return xa + s * h if 0.0 < s < 1.0 else x_secant
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _quadratic_zero(xa, fa, da, xb, fb, db, x_secant):
     """A first iterate for the zero of P' in [xa, xb] (P'(xa), P'(xb) of opposite signs): the zero
     in (0, 1) of the derivative of the cubic Hermite interpolant of (fa, da, fb, db), the quadratic
@@ -396,7 +396,7 @@ def _quadratic_zero(xa, fa, da, xb, fb, db, x_secant):
         s = s - val / der if der != 0.0 else -1.0
     return xa + s * h if 0.0 < s < 1.0 else x_secant
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _scan_item_possible(fa, da, fb, db):
     """True exactly where :func:`_scan_step` records an item on an interval with these end values
     (its three cases, written without branches): elsewhere it does nothing."""
@@ -405,7 +405,7 @@ def _scan_item_possible(fa, da, fb, db):
     return (fa == 0.0) | ((fb != 0.0) & (pa != (fb > 0.0))) | (
         (fb != 0.0) & (da != 0.0) & (db != 0.0) & (qa != (db > 0.0)) & (qa != pa))
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _scan_step(fw, iw, items, c, ni, nt, n_min, xa, fa, da, xb, fb, db):
     """One interval [xa, xb] of :func:`careful_batch`'s scan of interpolant ``c``: record at most
     one item (a zero at xa, a bracketed zero of P, or a minimum of |P|) and its task; returns the
@@ -448,7 +448,7 @@ def workspace(n_calls, n_data, n_nodes, n_jacobi):
             np.empty((13, n_tasks)), np.empty((4, n_tasks), dtype=np.int64), np.empty((2, n_jacobi)),
             np.empty(n_pts), np.empty(n_calls))
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _start(minv_t, datas, nc, coefs, scan, sx, n, nd):
     """:func:`careful_batch`'s first stages: the monomial coefficients ``coefs[c] = datas[c] @
     minv_t`` and each interpolant's scan, ``scan[:, c]`` (``n_pts`` scan points ``sx``): P at the

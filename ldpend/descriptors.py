@@ -30,6 +30,7 @@ angle modulo 2π, which is what the dynamics depends on; everything else is as t
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba as nb
@@ -73,7 +74,16 @@ def _ld_rhs(t, y, params, out):
 
 #: The flow augmented with the LD integrand: ``y = (theta1, theta2, p1, p2, L)``,
 #: ``params = [alpha, beta, p]``.
-ld_rhs = nb.cfunc(RHS_SIGNATURE, cache=True, error_model="numpy")(_ld_rhs)
+@functools.cache
+def _ld_rhs_cfunc():
+    """:data:`ld_rhs`, compiled (or loaded from numba's disk cache) on first use, not at import."""
+    return nb.cfunc(RHS_SIGNATURE, cache=True, error_model="numpy")(_ld_rhs)
+
+
+def __getattr__(attr):  # PEP 562: ``ld_rhs`` is made on first access
+    if attr == "ld_rhs":
+        return _ld_rhs_cfunc()
+    raise AttributeError(f"module {__name__!r} has no attribute {attr!r}")
 
 
 def _check_common(pend, tau, p, rtol, atol, mode):
@@ -122,7 +132,7 @@ def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="
     y0 = np.zeros((states.shape[0], 5))
     y0[:, :4] = states
     params = np.array([pend.alpha, pend.beta, p])
-    final, stats = solve_ensemble(ld_rhs, y0, params, tau, rtol=rtol, atol=atol, max_steps=max_steps,
+    final, stats = solve_ensemble(_ld_rhs_cfunc(), y0, params, tau, rtol=rtol, atol=atol, max_steps=max_steps,
                                   scale_cap=angle_scale_cap(angles, 5))
     ld = final[:, 4].copy()
     ld[stats[:, 0] != 0] = np.nan

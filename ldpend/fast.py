@@ -405,7 +405,7 @@ def _node_states(times, tcs, k0, k1, widths, split_steps, xn):
     return st, halves, counts
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _node_fields(c1, s1, c2, s2, p1, p2, alpha, beta):
     """The vector field ``(theta1', theta2', p1', p2')`` in the (cos, sin) variables, and its time
     derivative along the flow, from the chain rule: with D = beta - (alpha x)^2, x = cos(dth),
@@ -434,7 +434,7 @@ def _node_fields(c1, s1, c2, s2, p1, p2, alpha, beta):
     return u, v, q1, q2, ud, vd, -kd - ba * c1 * u, kd - c2 * v
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _rule_kind(fv, i, j, n_nodes, kappa, lam):
     """The rule of component ``i`` of lane ``j`` on a panel (``fv[i, :, j]``: its values at the nodes): 2 the careful
     quadrature (a sign change among the nodes, or min|f| < ``lam`` max|f|), else 1 the Hermite rule
@@ -457,7 +457,7 @@ def _rule_kind(fv, i, j, n_nodes, kappa, lam):
     return 1 if lo < kappa * hi else 0
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
+@nb.njit(cache=True, error_model="numpy")
 def _hermite_rule(fv, dfv, i, j, n_nodes, hx, hw, p, hv):
     """The integral over [-1, 1] of |P|^p, P the Hermite interpolant of component ``i`` of lane ``j``
     (values ``fv[i, :, j]``, derivatives d/dx ``dfv[i, :, j]``), by the Gauss rule of

@@ -623,27 +623,54 @@ def _locate(rhs, t, y, h, y_end_index, params, index, level, k2, yev, tmp):
     return hs, used
 
 
+class _compiled_on_first_call:
+    """``numba.njit(signature, **options)(func)``, compiled (or loaded from numba's disk cache) on
+    its first call instead of at import: the entry points below have explicit signatures (one
+    compiled version for every right-hand side of :data:`RHS_SIGNATURE`), which numba otherwise
+    compiles when the module is imported."""
+
+    def __init__(self, signature, **options):
+        self.signature, self.options = signature, options
+        self.dispatcher = None
+
+    def __call__(self, func):
+        import functools
+        import threading
+
+        lock = threading.Lock()
+
+        @functools.wraps(func)
+        def call(*args):
+            if self.dispatcher is None:
+                with lock:
+                    if self.dispatcher is None:
+                        self.dispatcher = nb.njit(self.signature, cache=True, error_model="numpy",
+                                                  **self.options)(func)
+            return self.dispatcher(*args)
+
+        call.compiled = lambda: self.dispatcher
+        return call
+
+
 _SIG_SOLVE = types.float64[::1](
     _RHS, types.float64, types.float64, types.float64[::1], types.float64[::1],
     types.float64, types.float64, types.float64[::1], types.int64, types.int64[::1],
 )
 
 
-@nb.njit(_SIG_SOLVE, cache=True, error_model="numpy")
+@_compiled_on_first_call(_SIG_SOLVE)
 def _solve_one(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, stats):
     events = np.empty((0, y0.shape[0] + 1))
     return _integrate(rhs, t0, t1, y0, params, rtol, atol, cap, max_steps, -1, 1.0, events, stats)
 
 
-@nb.njit(
+@_compiled_on_first_call(
     types.float64[:, ::1](
         _RHS, types.float64, types.float64, types.float64[:, ::1], types.float64[::1],
         types.float64, types.float64, types.float64[::1], types.int64, types.int64, types.int64,
         types.int64[:, ::1],
     ),
-    cache=True,
     parallel=True,
-    error_model="numpy",
 )
 def _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, n_lanes, group, stats):
     n = y0s.shape[0]
@@ -656,15 +683,13 @@ def _solve_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, n_lanes, g
     return out
 
 
-@nb.njit(
+@_compiled_on_first_call(
     types.float64[:, :, ::1](
         _RHS, types.float64, types.float64, types.float64[:, ::1], types.float64[::1],
         types.float64, types.float64, types.float64[::1], types.int64, types.int64, types.float64,
         types.int64, types.int64[:, ::1],
     ),
-    cache=True,
     parallel=True,
-    error_model="numpy",
 )
 def _crossings_many(rhs, t0, t1, y0s, params, rtol, atol, cap, max_steps, index, period, max_events, stats):
     n = y0s.shape[0]

@@ -38,6 +38,7 @@ float64 array whose first two entries are ``(alpha, beta)``.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -169,7 +170,16 @@ def _pendulum_rhs(t, y, params, out):
 
 #: Hamilton's equations as a compiled C callback with the integrators' signature
 #: ``rhs(t, y, params, out)``, ``params = [alpha, beta]``.
-pendulum_rhs = nb.cfunc(RHS_SIGNATURE, cache=True, error_model="numpy")(_pendulum_rhs)
+@functools.cache
+def _pendulum_rhs_cfunc():
+    """:data:`pendulum_rhs`, compiled (or loaded from numba's disk cache) on first use, not at import."""
+    return nb.cfunc(RHS_SIGNATURE, cache=True, error_model="numpy")(_pendulum_rhs)
+
+
+def __getattr__(attr):  # PEP 562: ``pendulum_rhs`` is made on first access
+    if attr == "pendulum_rhs":
+        return _pendulum_rhs_cfunc()
+    raise AttributeError(f"module {__name__!r} has no attribute {attr!r}")
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -29,6 +29,7 @@ T. C. Bountis, M. N. Vrahatis, J. Phys. A 37, 6269 (2004).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba as nb
@@ -38,7 +39,7 @@ from numba import types
 from tqdm import tqdm
 
 from . import _validate
-from .integrate import _RHS, RHS_SIGNATURE, _dynamic_schedule, _integrate
+from .integrate import _RHS, RHS_SIGNATURE, _compiled_on_first_call, _dynamic_schedule, _integrate
 from .model import DoublePendulum, apply_jacobian, jacobian_parts, rhs_kernel
 from .section import section_state
 
@@ -58,7 +59,16 @@ def _variational_rhs(t, z, params, out):
 
 
 #: The orbit and two deviation vectors: ``z = (x, w1, w2)``, 12 components, ``params = [alpha, beta]``.
-variational_rhs = nb.cfunc(RHS_SIGNATURE, cache=True, error_model="numpy")(_variational_rhs)
+@functools.cache
+def _variational_rhs_cfunc():
+    """:data:`variational_rhs`, compiled (or loaded from numba's disk cache) on first use, not at import."""
+    return nb.cfunc(RHS_SIGNATURE, cache=True, error_model="numpy")(_variational_rhs)
+
+
+def __getattr__(attr):  # PEP 562: ``variational_rhs`` is made on first access
+    if attr == "variational_rhs":
+        return _variational_rhs_cfunc()
+    raise AttributeError(f"module {__name__!r} has no attribute {attr!r}")
 
 _CAP = np.array([math.pi, math.pi] + [np.inf] * 10)
 
@@ -122,10 +132,10 @@ def _sali_orbit(rhs, z0, params, t_final, dt, threshold, rtol, atol, cap, max_st
     result[5] = sali_last
 
 
-@nb.njit(
+@_compiled_on_first_call(
     types.float64[:, ::1](_RHS, types.float64[:, ::1], types.float64[::1], types.float64, types.float64,
                           types.float64, types.float64, types.float64, types.float64[::1], types.int64),
-    cache=True, parallel=True, error_model="numpy",
+    parallel=True,
 )
 def _sali_many(rhs, z0s, params, t_final, dt, threshold, rtol, atol, cap, max_steps):
     n = z0s.shape[0]
@@ -199,7 +209,7 @@ def sali(pend, energy, theta1, p1, t_final=5000.0, threshold=1e-8, *, renorm_int
     with _dynamic_schedule():
         for start in range(0, z0.shape[0], chunk_size):
             sl = slice(start, start + chunk_size)
-            res[sl] = _sali_many(variational_rhs, np.ascontiguousarray(z0[sl]), pend.params, t_final, dt,
+            res[sl] = _sali_many(_variational_rhs_cfunc(), np.ascontiguousarray(z0[sl]), pend.params, t_final, dt,
                                  threshold, rtol, atol, _CAP, max_steps)
             bar.update(res[sl].shape[0])
     bar.close()
@@ -236,7 +246,7 @@ def sali_history(pend, state, t_final=2000.0, *, renorm_interval=1.0, rtol=1e-9,
     n_int = int(math.ceil(t_final / dt - 1e-12))
     hist = np.full(n_int, np.nan)
     result = np.empty(6)
-    _history_one(variational_rhs, _initial(state[None])[0], pend.params, t_final, dt, rtol, atol, _CAP, max_steps,
+    _history_one(_variational_rhs_cfunc(), _initial(state[None])[0], pend.params, t_final, dt, rtol, atol, _CAP, max_steps,
                  hist, result)
     if result[3] != 0:
         from .integrate import STATUS_MESSAGES, IntegrationError

@@ -34,7 +34,7 @@ import pandas as pd
 
 from . import _validate
 from .integrate import crossings
-from .model import DoublePendulum, pendulum_rhs
+from .model import DoublePendulum, _pendulum_rhs_cfunc
 
 __all__ = [
     "section_state",
@@ -233,7 +233,7 @@ def poincare_section(pend, energy, theta1, p1, t_max, *, max_crossings=5000, rto
     """
     states = np.atleast_2d(section_state(pend, energy, theta1, p1)).reshape(-1, 4)
     t_max = _validate.positive_scalar("t_max", t_max)
-    events, stats = crossings(pendulum_rhs, states, pend.params, t_max, index=1, period=2.0 * math.pi,
+    events, stats = crossings(_pendulum_rhs_cfunc(), states, pend.params, t_max, index=1, period=2.0 * math.pi,
                               max_crossings=max_crossings, rtol=rtol, atol=atol,
                               scale_cap=np.array([math.pi, math.pi, np.inf, np.inf]))
     frames = []
