@@ -4,8 +4,8 @@ call, in a fresh process, with numba's disk cache empty (cold) and then filled (
 Usage:  python benchmarks/first_use.py
 Each measurement runs in a subprocess with ``NUMBA_CACHE_DIR`` set to a temporary directory (empty
 for the cold run, the cold run's for the warm one).  Then, in the same process, the first call of
-the paper's mode and of SALI (they compile kernels of their own).  What the library prints on stderr
-while it compiles is recorded too.  No time is asserted: this script prints and writes
+the paper's mode and of SALI (they compile kernels of their own).  (In a terminal the library says
+on stderr what it compiles while a first call waits; here stderr is a pipe.)  No time is asserted: this script prints and writes
 ``benchmarks/results/first_use.txt`` (target: import plus the first default call <= 60 s cold,
 <= 5 s warm).
 """
@@ -45,9 +45,10 @@ def main():
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
         for label in ("cold (empty numba cache)", "warm (the cache just written)"):
-            out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, check=True)
-            said = " | ".join(line for line in out.stderr.splitlines() if line.startswith("ldpend:")) or "nothing"
-            line = f"{label}: {out.stdout.strip()}\n    on stderr: {said}\n"
+            out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True)
+            if out.returncode:
+                raise RuntimeError(f"the child process failed:\n{out.stderr}")
+            line = f"{label}: {out.stdout.strip()}\n"
             print(line, end="", flush=True)
             text += line
     (HERE / "results").mkdir(exist_ok=True)

@@ -202,10 +202,15 @@ def _integrator(tol):
 
 class _announce:
     """A context manager that prints ``what`` to stderr if its body takes more than ``after`` seconds
-    (a first call that compiles code), and how long it took; silent otherwise."""
+    (a first call that compiles code), and how long it took; silent otherwise, and silent where
+    stderr is not a terminal (``always=False``: a notebook, a log file, the book's build)."""
 
-    def __init__(self, what, after=3.0):
+    def __init__(self, what, after=3.0, always=False):
+        import sys
+
         self.what, self.after = what, after
+        if not (always or sys.stderr.isatty()):
+            self.after = None
 
     def _say(self):
         import sys
@@ -218,9 +223,10 @@ class _announce:
 
         self.said = False
         self.start = time.perf_counter()
-        self.timer = threading.Timer(self.after, self._say)
+        self.timer = threading.Timer(self.after if self.after is not None else 0.0, self._say)
         self.timer.daemon = True
-        self.timer.start()
+        if self.after is not None:
+            self.timer.start()
         return self
 
     def __exit__(self, *exc):

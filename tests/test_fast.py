@@ -509,10 +509,12 @@ def test_fast_is_the_default_mode_and_paper_stays():
 def test_a_slow_first_call_says_what_it_does(capsys):
     import time
 
-    with fast._announce("compiling something", after=0.01):
+    with fast._announce("compiling something", after=0.01, always=True):
         time.sleep(0.2)
     err = capsys.readouterr().err
     assert "ldpend: compiling something ..." in err and "ldpend: done in" in err
-    with fast._announce("quick", after=5.0):
+    with fast._announce("quick", after=5.0, always=True):
         pass
+    with fast._announce("not a terminal", after=0.01):  # pytest's stderr is not a terminal
+        time.sleep(0.2)
     assert capsys.readouterr().err == ""
