@@ -127,8 +127,6 @@ def integrate_ld(pend, states, *, tau=700.0, p=0.5, rtol=1e-8, atol=1e-8, mode="
         from .fast import integrate_ld_fast
 
         return integrate_ld_fast(pend, states, tau, p, min(rtol, atol), max_steps=max_steps, pilot_of=pilot_of)
-    if pilot_of is not None:
-        raise ValueError("pilot_of applies to mode='fast' only")
     y0 = np.zeros((states.shape[0], 5))
     y0[:, :4] = states
     params = np.array([pend.alpha, pend.beta, p])

@@ -143,10 +143,12 @@ def test_sali_command_and_resume(tmp_path):
     pd.testing.assert_frame_equal(pd.read_csv(out), table)
 
 
-def test_indicators_fast_mode(tmp_path):
-    fast_out, paper_out = tmp_path / "fast.csv", tmp_path / "paper.csv"
+def test_indicators_fast_mode_is_the_default(tmp_path):
+    fast_out, paper_out, default_out = tmp_path / "fast.csv", tmp_path / "paper.csv", tmp_path / "default.csv"
     assert main(_run_args(fast_out, ["--mode", "fast"])) == 0
-    assert main(_run_args(paper_out)) == 0
+    assert main(_run_args(paper_out, ["--mode", "paper"])) == 0
+    assert main(_run_args(default_out)) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(default_out), pd.read_csv(fast_out))
     f, p = pd.read_csv(fast_out), pd.read_csv(paper_out)
     assert (f["status"] == 0).all() and len(f) == len(p) == 12
     rel = np.abs(f["LD"] / p["LD"] - 1)

@@ -502,8 +502,6 @@ def test_fast_is_the_default_mode_and_paper_stays():
     np.testing.assert_array_equal(default, L.lagrangian_descriptor(pend, s, tau=20.0, mode="fast"))
     paper = L.lagrangian_descriptor(pend, s, tau=20.0, mode="paper")
     assert paper[0] != default[0] and paper[0] == pytest.approx(default[0], rel=1e-5)
-    with pytest.raises(ValueError, match="pilot_of"):
-        L.descriptors.integrate_ld(pend, s, mode="paper", pilot_of=np.array([0]))
 
 
 def test_a_slow_first_call_says_what_it_does(capsys):

@@ -44,10 +44,12 @@ def test_missing_neighbours_drop_their_direction():
     assert none["n_dirs"][0] == 0 and math.isnan(none["D"][0]) and math.isnan(none["S"][0])
 
 
-def test_regular_and_chaotic_points_of_figure_3():
-    """α = σ = 1, H0 = 20 (paper's figure 3): a regular and a chaotic point, paper's settings."""
+@pytest.mark.parametrize("mode,min_work", [("paper", 100_000), ("fast", 10_000)])
+def test_regular_and_chaotic_points_of_figure_3(mode, min_work):
+    """α = σ = 1, H0 = 20 (paper's figure 3): a regular and a chaotic point, paper's settings, both
+    LD modes (``nfev``: right-hand-side evaluations in the paper's mode, Taylor steps in the fast one)."""
     pend = L.DoublePendulum(1.0, 1.0)
-    df = L.chaos_indicators(pend, 20.0, [0.12, 1.96], [0.55, 5.31])
+    df = L.chaos_indicators(pend, 20.0, [0.12, 1.96], [0.55, 5.31], mode=mode)
     assert list(df.columns[:7]) == ["theta1", "p1", "LD", "D", "R", "C", "S"]
     assert (df["status"] == 0).all() and (df["n_dirs"] == 2).all()
     reg, cha = df.iloc[0], df.iloc[1]
@@ -56,7 +58,7 @@ def test_regular_and_chaotic_points_of_figure_3():
     assert reg["D"] < 1e-4 < 1e-3 < cha["D"]
     assert df["energy_drift"].abs().max() < 20 * 1e-5
     assert df.attrs["spacing"] == 1e-4 and df.attrs["tau"] == 700.0
-    assert (df["nfev"] > 5 * 100_000).all()
+    assert (df["nfev"] > 5 * min_work).all() and df.attrs["mode"] == mode
 
 
 def test_neighbour_outside_the_section_is_handled():

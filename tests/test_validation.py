@@ -54,13 +54,13 @@ def test_compare_with_sali_and_sensitivity():
     ref = sali_table["chaotic"]
     out = sensitivity(pend, -9.0, pts[:, 0], pts[:, 1], ref,
                       [("base", {"tau": 100.0}, {}), ("coarse bins", {"tau": 100.0}, {"bins": 3}),
-                       ("fast", {"tau": 100.0, "mode": "fast"}, {})])
-    assert list(out.index) == ["base", "coarse bins", "fast"]
+                       ("paper", {"tau": 100.0, "mode": "paper"}, {})])
+    assert list(out.index) == ["base", "coarse bins", "paper"]
     assert out.loc["base", "seconds"] == out.loc["coarse bins", "seconds"]  # one computation shared
-    base = agree.loc["paper"]
-    for k in "DRCS":
-        assert out.loc["base", f"agreement_{k}"] == base.loc[k, "agreement"]  # same points, same settings
-        assert 0.0 <= out.loc["fast", f"fraction_{k}"] <= 1.0
+    for k in "DRCS":  # same points, same settings: the default mode is the fast one
+        assert out.loc["base", f"agreement_{k}"] == agree.loc["fast"].loc[k, "agreement"]
+        assert out.loc["paper", f"agreement_{k}"] == agree.loc["paper"].loc[k, "agreement"]
+        assert 0.0 <= out.loc["paper", f"fraction_{k}"] <= 1.0
 
 
 def test_single_peak_check_against_sali():
