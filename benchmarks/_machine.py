@@ -15,15 +15,24 @@ import numpy as np
 
 
 def cpu() -> str:
-    """The processor's model name from /proc/cpuinfo (Linux), else what ``platform`` knows."""
+    """The processor from /proc/cpuinfo (Linux): model name, family, model and clock (a virtual
+    machine's model name may be only the vendor's line, "AMD EPYC"); else what ``platform`` knows."""
+    fields = {}
     try:
         with open("/proc/cpuinfo") as fh:
             for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
+                if not line.strip():
+                    break  # the first processor is enough
+                key, _, value = line.partition(":")
+                fields[key.strip()] = value.strip()
     except OSError:
         pass
-    return platform.processor() or platform.machine()
+    if "model name" not in fields:
+        return platform.processor() or platform.machine()
+    extra = [f"family {fields['cpu family']}" if "cpu family" in fields else "",
+             f"model {fields['model']}" if "model" in fields else "",
+             f"{float(fields['cpu MHz']) / 1000:.2f} GHz" if "cpu MHz" in fields else ""]
+    return f"{fields['model name']} ({', '.join(e for e in extra if e)})"
 
 
 def header() -> str:

@@ -150,17 +150,6 @@ def with_neighbours(pend, energy, th, p1):
     return states, np.concatenate([np.arange(len(th)), np.nonzero(valid)[0]]), valid
 
 
-def paper_indicators(pend, energy, th, p1):
-    """D, R, C, S by the paper's mode at 1e-8 from ``integrate_ld`` and ``ldpend.indicators_from_ld``, as
-    ``chaos_indicators`` computes them (without the ``pilot_of`` it passes, which the paper's mode of
-    ``integrate_ld`` refuses)."""
-    states, _, valid = with_neighbours(pend, energy, th, p1)
-    ld = integrate_ld(pend, states, tau=TAU, p=P, rtol=TOL, atol=TOL, mode="paper")[0]
-    ld_nb = np.full(valid.shape, np.nan)
-    ld_nb[valid] = ld[len(th):]
-    return L.indicators_from_ld(ld[:len(th)], ld_nb, 1e-4, valid)
-
-
 def part_accuracy(name, points, quick):
     numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
     label = sali_labels(points)
@@ -181,8 +170,8 @@ def part_accuracy(name, points, quick):
         reg = lab == "regular"
         if reg.any():
             conv = fast.reference_indicators(pend, energy, th[reg], p1[reg], TAU, 1e-4, P, tol=1e-14)
-            got = {"paper": paper_indicators(pend, energy, th[reg], p1[reg]),
-                   "fast": L.chaos_indicators(pend, energy, th[reg], p1[reg], TAU, rtol=TOL, atol=TOL, p=P)}
+            got = {m: L.chaos_indicators(pend, energy, th[reg], p1[reg], TAU, rtol=TOL, atol=TOL, p=P, mode=m)
+                   for m in ("paper", "fast")}
             for k, (a, b) in enumerate(zip(th[reg], p1[reg])):
                 r = {"point": f"a={alpha:g} s={sigma:g} H0={energy:g} ({a}, {b})"}
                 for ind in INDICATORS:
