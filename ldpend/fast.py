@@ -77,8 +77,9 @@ CHUNK_TIME = 100.0
 #: A component is integrated by the plain rule only if min |f_i| >= KAPPA max |f_i| on the panel's
 #: nodes (otherwise by the Hermite rule, :data:`KAPPA_HERMITE`, or the careful quadrature).  Below
 #: 0.7 the plain rule's error on panels near the threshold does not cancel between a point and its
-#: neighbours 1e-4 away, which fall on different sides of it, and R and S of some regular orbits
-#: come out beyond a factor 2 of converged.
+#: neighbours 1e-4 away, which fall on different sides of it, and R and S of regular orbits move
+#: away from converged (1.4 times converged at 0.5, 1.01 at 0.7, on the orbit of
+#: ``tests/test_fast.py::test_neighbours_fall_on_one_side_of_the_plain_careful_switch``).
 KAPPA = 0.7
 #: A component that fails the plain rule's test but keeps its sign on the nodes with
 #: min |f_i| >= KAPPA_HERMITE max |f_i| is integrated by the Gauss--Legendre rule of 2 ``n_nodes``
@@ -114,8 +115,10 @@ class Resolution:
 #: The quadrature's resolution by Taylor order: rows ``(max_order, Resolution)``; the first row
 #: with ``order <= max_order`` applies, ``order`` being the mode's at the tolerance
 #: (:func:`taylor_order`): 11 for tol in [1.6e-8, 8.9e-8), 12 (the default, 1e-8) down to 2.1e-9,
-#: 13 down to 2.8e-10.  The cheapest rows that keep the quadrature's own error below the
-#: integration's on the regular orbits of ``benchmarks/fast_ld.py``.
+#: 13 down to 2.8e-10.  At the default row the quadrature's own error stays below the
+#: integration's on the regular orbits of ``benchmarks/fast_ld.py`` (its accuracy and holdout parts
+#: print both shares); the finer rows keep the LD converging as the tolerance tightens
+#: (``tests/test_fast.py::test_the_ld_converges_with_the_tolerance``).
 RESOLUTION = ((11, Resolution(5.0, 6, 8)), (12, Resolution(4.0, 6, 8)), (13, Resolution(3.5, 6, 8)),
               (10**9, Resolution(2.0, 8, 8)))
 #: The resolution and tolerance of the converged reference (:func:`reference_ld`).
