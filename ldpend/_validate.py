@@ -20,6 +20,24 @@ def positive_scalar(name: str, value) -> float:
     return x
 
 
+MAX_SPACING = 1e-2
+
+
+def spacing(value) -> float:
+    """The neighbour spacing σ_i of the indicators: a number in (0, MAX_SPACING].
+
+    The indicators are finite differences of the LD over neighbours at distance σ_i in θ1 and
+    p1 (paper: 1e-4); above 1e-2 the neighbours leave the point's neighbourhood on the smallest
+    sections (near H1 the section spans ~0.1 in p1) and the differences stop measuring a local
+    derivative.
+    """
+    x = positive_scalar("spacing", value)
+    if x > MAX_SPACING:
+        raise ValueError(f"spacing must be <= {MAX_SPACING:g} (neighbours near the point; the paper uses 1e-4), "
+                         f"got {x:g}")
+    return x
+
+
 def finite_scalar(name: str, value) -> float:
     """Return ``value`` as a float, or raise if it is not a finite real number."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.floating, np.integer)):

@@ -315,7 +315,7 @@ def _cmd_indicators(args):
     _validate.positive_scalar("tau", args.tau)
     _validate.tolerance("rtol", args.rtol)
     _validate.tolerance("atol", atol)
-    _validate.positive_scalar("spacing", args.spacing)
+    _validate.spacing(args.spacing)
     _validate.ld_exponent(args.p)
     chunk = _default_chunk(args, 16)
     theta1, p1 = _section_points(args, pend, energy)

@@ -99,7 +99,7 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
     tau : float
         Integration time (paper: 700).
     spacing : float
-        Neighbour distance :math:`\sigma_i` (paper: 1e-4).
+        Neighbour distance :math:`\sigma_i` (paper: 1e-4), at most 1e-2.
     rtol, atol : float
         Tolerances (paper: 1e-8; :func:`ldpend.lagrangian_descriptor`).
     p : float
@@ -126,7 +126,7 @@ def chaos_indicators(pend, energy, theta1, p1, tau=700.0, spacing=1e-4, rtol=1e-
     energy = pend.check_energy(energy)
     theta1, p1 = _validate.section_points(theta1, p1)
     tau = _validate.positive_scalar("tau", tau)
-    spacing = _validate.positive_scalar("spacing", spacing)
+    spacing = _validate.spacing(spacing)
     center = section_state(pend, energy, theta1, p1)  # raises if a point is off the section
     nb_states, valid = neighbours(pend, energy, theta1, p1, spacing)
     n = theta1.size

@@ -39,15 +39,20 @@ energies H1..H4.
 
 from __future__ import annotations
 
+import ast
 import hashlib
+import inspect
 import json
 import math
 import os
 import platform
+import secrets
+import socket
 import subprocess
 import sys
 import time
 import warnings
+from functools import cache
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -64,13 +69,14 @@ from .threshold import classify
 __all__ = [
     "Level", "SweepSettings", "paper_energies", "paper_grid", "make_grid", "task_seed", "task_points",
     "run_task", "Store", "run_sweep", "sweep_status", "read_complete_levels", "study_cost", "read_points", "read_levels", "compare_stores",
-    "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET",
+    "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET", "code_version", "StoreError", "ClusterError",
 ]
 
 PAPER_ALPHAS = tuple(2.0**i for i in range(-4, 5))
 PAPER_SIGMAS = tuple(2.0**j for j in range(-4, 5))
 ENERGY_OFFSET = 0.025
-_SCHEMA_VERSION = 1
+_SEED_VERSION = 1  # a word of every task seed: changing it changes every point
+_FORMAT = 2  # stores of format 2 carry a content hash in every file and the code that wrote them
 POINT_COLUMNS = ["alpha", "sigma", "energy", "chunk", "index", "theta1", "p1", "LD", "D", "R", "C", "S",
                  "n_dirs", "energy_drift", "status", "nfev"]
 
@@ -82,6 +88,15 @@ class Level:
     alpha: float
     sigma: float
     energy: float
+
+    def __post_init__(self):
+        # one level, one path: Level(1, 8, 3) is Level(1.0, 8.0, 3.0), with the same name
+        for field in ("alpha", "sigma", "energy"):
+            value = getattr(self, field)
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not math.isfinite(value):
+                raise ValueError(f"Level {field} must be a finite number, got {value!r}")
+            object.__setattr__(self, field, float(value))
 
     @property
     def name(self) -> str:
@@ -108,7 +123,7 @@ class SweepSettings:
         _validate.positive_scalar("tau", self.tau)
         _validate.tolerance("rtol", self.rtol)
         _validate.tolerance("atol", self.atol)
-        _validate.positive_scalar("spacing", self.spacing)
+        _validate.spacing(self.spacing)
         _validate.ld_exponent(self.p)
         from .descriptors import ANGLE_MODES, LD_MODES
 
@@ -193,7 +208,7 @@ def paper_grid(n_below=40, n_above=130) -> list[Level]:
 def task_seed(seed: int, level: Level, chunk: int) -> int:
     """The seed of one task's points, derived from (seed, α, σ, H0, chunk) by ``SeedSequence``."""
     bits = np.array([level.alpha, level.sigma, level.energy], dtype=np.float64).view(np.uint64)
-    words = [int(seed), *(int(b) for b in bits), int(chunk), _SCHEMA_VERSION]
+    words = [int(seed), *(int(b) for b in bits), int(chunk), _SEED_VERSION]
     state = np.random.SeedSequence(words).generate_state(2, dtype=np.uint32)
     return int(state[0]) << 32 | int(state[1])
 
@@ -244,43 +259,226 @@ def _provenance() -> dict:
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
 
 
-class Store:
-    """A sweep's results on disk (layout in the module docstring)."""
+# The modules whose code decides a task's rows (its points, their LDs and indicators).
+_ROW_MODULES = ("model", "section", "_trig", "integrate", "_dop853_coefficients", "fast", "_quadrature",
+                "descriptors", "indicators")
 
-    def __init__(self, path, settings: SweepSettings):
+
+def _code_digest(source: str) -> str:
+    """Hash of Python source without its comments, docstrings and layout (its AST)."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr) \
+                and isinstance(body[0].value, ast.Constant) and isinstance(body[0].value.value, str):
+            node.body = body[1:] or [ast.Pass()]
+    return hashlib.sha256(ast.dump(tree).encode()).hexdigest()
+
+
+@cache
+def code_version(mode: str = "fast") -> str:
+    """The code that computes a sweep's rows in ``mode``: ldpend's version, a source hash, heyoka's version.
+
+    The hash covers the modules that compute a task's rows (model, sampling, integrators, LD,
+    indicators) and the task functions of this module, as syntax trees: editing a comment or a
+    docstring keeps it, any change of code changes it.  The fast mode adds heyoka's version
+    (its Taylor integrator computes the flow).  A store records the versions that wrote it and
+    refuses to mix in rows of another one unless asked (:func:`run_sweep`, ``mix_code``).
+    """
+    import importlib
+
+    from . import __version__
+
+    h = hashlib.sha256()
+    for name in _ROW_MODULES:
+        h.update(_code_digest(inspect.getsource(importlib.import_module(f"ldpend.{name}"))).encode())
+    for fn in (task_seed, task_points, run_task):
+        h.update(_code_digest(inspect.getsource(fn)).encode())
+    text = f"ldpend {__version__} code {h.hexdigest()[:12]}"
+    if mode == "fast":
+        try:
+            from importlib.metadata import version
+
+            text += f" heyoka {version('heyoka')}"
+        except Exception:  # heyoka missing: the fast mode raises its own clear error when run
+            text += " heyoka missing"
+    return text
+
+
+class StoreError(ValueError):
+    """A store cannot be used as asked (held by another writer, other settings, other code, not a store)."""
+
+
+def _content_hash(table) -> str:
+    """SHA-256 of a table's column names and values (independent of the Parquet encoding)."""
+    h = hashlib.sha256()
+    for name, column in zip(table.column_names, table.columns):
+        values = column.to_numpy()
+        h.update(name.encode())
+        if values.dtype.kind in "biuf":
+            values = np.ascontiguousarray(values, dtype=values.dtype.newbyteorder("<"))
+            h.update(values.dtype.str.encode())
+            h.update(values.tobytes())
+        else:
+            h.update(json.dumps([None if v is None else str(v) for v in values.tolist()]).encode())
+    return h.hexdigest()
+
+
+def _parse_name(rel: Path):
+    """(Level, chunk) of a data file from its path below ``points/`` or ``levels/`` (None if not a data name).
+
+    ``alpha_A/sigma_S/energy_E.parquet`` -> (level, "all"); ``.../energy_E/chunk_00003.parquet`` -> (level, 3);
+    ``alpha_A/sigma_S.parquet`` -> ((A, S), None).
+    """
+    parts = rel.parts
+    try:
+        if len(parts) == 2 and parts[0].startswith("alpha_") and parts[1].startswith("sigma_"):
+            return (float(parts[0][6:]), float(parts[1][6:-len(".parquet")])), None
+        if len(parts) == 3:
+            a, s, e = parts
+            return Level(float(a[6:]), float(s[6:]), float(e[7:-len(".parquet")])), "all"
+        if len(parts) == 4 and parts[3].startswith("chunk_"):
+            a, s, e, c = parts
+            return Level(float(a[6:]), float(s[6:]), float(e[7:])), int(c[6:-len(".parquet")])
+    except ValueError:
+        return None
+    return None
+
+
+class _Lock:
+    """An exclusive ``flock`` on ``<store>/.lock``; the kernel releases it when its holder dies."""
+
+    def __init__(self, store_path: Path):
+        self.path = store_path / ".lock"
+        self.fd = None
+
+    def acquire(self):
+        import fcntl
+
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 4096).decode(errors="replace").strip()
+            os.close(fd)
+            try:
+                who = json.loads(holder)
+                who = f"pid {who['pid']} on {who['host']}, started {who['started']}"
+            except (ValueError, KeyError, TypeError):
+                who = "another process"
+            raise StoreError(f"the store {str(self.path.parent)!r} is being written by {who}; wait for it to "
+                             "finish (or stop it) and rerun: one writer per store") from None
+        os.ftruncate(fd, 0)  # a lock left by a killed writer is free again: take it over
+        os.write(fd, json.dumps({"host": socket.gethostname(), "pid": os.getpid(),
+                                 "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}).encode())
+        os.fsync(fd)
+        self.fd = fd
+
+    def release(self):
+        if self.fd is not None:
+            os.close(self.fd)  # closing the descriptor drops the flock
+            self.fd = None
+
+
+class Store:
+    """A sweep's results on disk (layout in the module docstring).
+
+    Every data file carries in its Parquet metadata a stamp naming its level, chunk and the
+    settings' digest, the SHA-256 of its contents and the code version that computed it; a file
+    whose stamp, row count or hash does not match what its path promises is never read as data.
+    """
+
+    def __init__(self, path, settings: SweepSettings, *, format: int = _FORMAT):
         self.path = Path(path)
         self.settings = settings
+        self.format = format
+        self._lock = None
 
     # -- opening ------------------------------------------------------------------
     @classmethod
-    def open(cls, path, settings: SweepSettings | None = None, *, create: bool = True) -> "Store":
-        """Open a store; create it for ``settings`` if absent; refuse other settings."""
+    def open(cls, path, settings: SweepSettings | None = None, *, create: bool = True,
+             write: bool = False) -> "Store":
+        """Open a store; create it for ``settings`` if absent; refuse other settings.
+
+        ``write=True`` takes the store's lock first (refused at once, naming the holder, while
+        another process writes it) and holds it until :meth:`close`; leftover temporary files of
+        a killed writer are removed.  Without ``write`` the store is only read.
+        """
         path = Path(path)
+        if path.exists() and not path.is_dir():
+            raise StoreError(f"--store {str(path)!r} is a file, not a store directory; give a directory")
+        manifest = path / "manifest.json"
+        if not manifest.exists():
+            if settings is None or not create:
+                raise StoreError(f"no sweep store at {str(path)!r} (no manifest.json)")
+            if path.exists() and any(p.name != ".lock" for p in path.iterdir()):
+                raise StoreError(f"{str(path)!r} exists, is not empty and is not a sweep store; use another path")
+        if write:
+            try:
+                path.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise StoreError(f"cannot create the store {str(path)!r}: {exc.strerror}") from None
+            if not os.access(path, os.W_OK):
+                raise StoreError(f"the store {str(path)!r} is not writable; give a writable --store")
+            lock = _Lock(path)
+            lock.acquire()
+            try:
+                store = cls._open_locked(path, settings, create)
+            except BaseException:
+                lock.release()
+                raise
+            store._lock = lock
+            for tmp in path.rglob("*.tmp"):  # torn writes of a killed writer: this process alone writes now
+                tmp.unlink(missing_ok=True)
+            return store
+        return cls._open_locked(path, settings, create)
+
+    @classmethod
+    def _open_locked(cls, path, settings, create):
         manifest = path / "manifest.json"
         if manifest.exists():
             try:
                 meta = json.loads(manifest.read_text())
                 stored = SweepSettings(**meta["settings"])
             except (ValueError, KeyError, TypeError) as exc:
-                raise ValueError(f"{str(manifest)!r} is not a valid ldpend sweep manifest: {exc}") from None
+                raise StoreError(f"{str(manifest)!r} is not a valid ldpend sweep manifest: {exc}") from None
             if settings is not None and stored != settings:
                 diff = {k: (v, getattr(settings, k)) for k, v in stored.as_dict().items()
                         if getattr(settings, k) != v}
-                raise ValueError(f"the store {str(path)!r} was written with other settings "
+                raise StoreError(f"the store {str(path)!r} was written with other settings "
                                  f"(stored, requested): {diff}; use another store")
-            return cls(path, stored)
+            return cls(path, stored, format=int(meta.get("format", 1)))
         if settings is None or not create:
-            raise ValueError(f"no sweep store at {str(path)!r} (no manifest.json)")
-        if path.exists() and any(path.iterdir()):
-            raise ValueError(f"{str(path)!r} exists, is not empty and is not a sweep store; use another path")
-        path.mkdir(parents=True, exist_ok=True)
+            raise StoreError(f"no sweep store at {str(path)!r} (no manifest.json)")
         store = cls(path, settings)
-        store._write_manifest({"schema": _SCHEMA_VERSION, "settings": settings.as_dict(), "digest": settings.digest,
-                               "provenance": _provenance(), "grids": []})
+        store._write_manifest({"format": _FORMAT, "settings": settings.as_dict(), "digest": settings.digest,
+                               "provenance": _provenance(), "codes": [], "grids": []})
         return store
 
+    def close(self):
+        """Release the writer's lock (if this store holds it)."""
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def _require_writer(self):
+        if self._lock is None:
+            raise StoreError(f"the store {str(self.path)!r} was opened for reading; open it with write=True")
+        if self.format < _FORMAT:
+            raise StoreError(f"the store {str(self.path)!r} has an older format ({self.format}: no content "
+                             "hashes, no code versions); it can be read, not extended: use a new store")
+
+    def _tmp_name(self, path: Path) -> Path:
+        return path.with_name(f"{path.name}.{os.getpid()}-{secrets.token_hex(4)}.tmp")
+
     def _write_manifest(self, meta: dict):
-        tmp = self.path / "manifest.json.tmp"
+        tmp = self._tmp_name(self.path / "manifest.json")
         tmp.write_text(json.dumps(meta, indent=1))
         os.replace(tmp, self.path / "manifest.json")
 
@@ -288,8 +486,27 @@ class Store:
     def manifest(self) -> dict:
         return json.loads((self.path / "manifest.json").read_text())
 
+    def codes(self) -> list[str]:
+        """The code versions (:func:`code_version`) that have written rows to the store."""
+        return list(self.manifest.get("codes", []))
+
+    def admit_code(self, code: str, mix: bool = False):
+        """Record ``code`` as a writer of rows; refuse a second code version unless ``mix``."""
+        self._require_writer()
+        meta = self.manifest
+        codes = meta.setdefault("codes", [])
+        if code in codes:
+            return
+        if codes and not mix:
+            raise StoreError(f"the store {str(self.path)!r} holds rows computed by {'; '.join(codes)}; this is "
+                             f"{code}: its rows would mix two code versions. Use a new store, or allow the "
+                             "mix (--mix-code, run_sweep(mix_code=True))")
+        codes.append(code)
+        self._write_manifest(meta)
+
     def record_grid(self, levels: list[Level]):
         """Remember the levels requested (for ``--status``), with this run's provenance."""
+        self._require_writer()
         meta = self.manifest
         entry = sorted([lv.alpha, lv.sigma, lv.energy] for lv in levels)
         if entry not in [g["levels"] for g in meta["grids"]]:
@@ -311,8 +528,8 @@ class Store:
         (written by :meth:`compact_summaries`)."""
         return self.path / "levels" / f"{Path(level.name).parent}.parquet"
 
-    def _pair_stamp(self, level: Level) -> bytes:
-        return json.dumps({"alpha": level.alpha, "sigma": level.sigma, "summaries": True,
+    def _pair_stamp(self, alpha: float, sigma: float) -> bytes:
+        return json.dumps({"alpha": alpha, "sigma": sigma, "summaries": True,
                            "digest": self.settings.digest}, sort_keys=True).encode()
 
     def read_pair(self, level: Level) -> pd.DataFrame | None:
@@ -322,7 +539,7 @@ class Store:
         cache = self.__dict__.setdefault("_pair_cache", {})
         if key not in cache:
             cache.clear()
-            cache[key] = self._read_valid(path, self._pair_stamp(level), None)
+            cache[key] = self._read_valid(path, self._pair_stamp(level.alpha, level.sigma), None)
         return cache[key]
 
     def compact_summaries(self, level: Level):
@@ -333,6 +550,7 @@ class Store:
         crash in between loses nothing and counts nothing twice.  Invalid single-level files
         (torn, foreign) are removed with the others.
         """
+        self._require_writer()
         folder = self.path / "levels" / Path(level.name).parent
         merged = self.read_pair(level)
         parts = [] if merged is None else [merged]
@@ -347,7 +565,7 @@ class Store:
             return
         table = pd.concat(parts, ignore_index=True).drop_duplicates(["alpha", "sigma", "energy"])
         table = table.sort_values("energy", kind="stable").reset_index(drop=True)
-        self._write(table, self.pair_path(level), self._pair_stamp(level))
+        self._write(table, self.pair_path(level), self._pair_stamp(level.alpha, level.sigma))
         for f in files:
             f.unlink()
         try:
@@ -359,7 +577,7 @@ class Store:
         """All points of a finished level in one file (written by :meth:`compact_level`)."""
         return self.path / "points" / f"{level.name}.parquet"
 
-    def _stamp(self, level: Level, chunk: int | None) -> bytes:
+    def _stamp(self, level: Level, chunk: int | str | None) -> bytes:
         return json.dumps({"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "chunk": chunk,
                            "digest": self.settings.digest}, sort_keys=True).encode()
 
@@ -367,34 +585,52 @@ class Store:
         import pyarrow as pa
         import pyarrow.parquet as pq
 
+        self._require_writer()
         table = pa.Table.from_pandas(df, preserve_index=False)
         meta = dict(table.schema.metadata or {})
         meta[b"ldpend_task"] = stamp
         meta[b"ldpend_settings"] = json.dumps(self.settings.as_dict(), sort_keys=True).encode()
+        meta[b"ldpend_sha256"] = _content_hash(table).encode()
         for k, v in (extra or {}).items():
             meta[k.encode()] = json.dumps(v).encode()
         table = table.replace_schema_metadata(meta)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        pq.write_table(table, tmp)
-        with open(tmp, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        tmp = self._tmp_name(path)
+        try:
+            pq.write_table(table, tmp, compression="zstd")
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
 
-    def _read_valid(self, path: Path, stamp: bytes, n_rows: int | None) -> pd.DataFrame | None:
+    def _check(self, path: Path, stamp: bytes, n_rows: int | None):
+        """``(DataFrame, None)`` if the file at ``path`` is what ``stamp`` says, else ``(None, reason)``."""
         import pyarrow.parquet as pq
 
         if not path.exists():
-            return None
+            return None, "missing"
         try:
             table = pq.read_table(path)
-        except Exception:  # truncated, corrupt, not parquet: recompute
-            return None
-        if (table.schema.metadata or {}).get(b"ldpend_task") != stamp:
-            return None
+        except Exception as exc:  # truncated, corrupt, not parquet: recompute
+            return None, f"unreadable ({type(exc).__name__})"
+        meta = table.schema.metadata or {}
+        if meta.get(b"ldpend_task") != stamp:
+            return None, "stamped for another level, chunk or settings"
         if n_rows is not None and table.num_rows != n_rows:
-            return None
-        return table.to_pandas()
+            return None, f"{table.num_rows} rows where {n_rows} belong"
+        if self.format >= 2:
+            try:
+                ok = meta.get(b"ldpend_sha256") == _content_hash(table).encode()
+            except Exception:
+                ok = False
+            if not ok:
+                return None, "content does not match its SHA-256 (corrupted)"
+        return table.to_pandas(), None
+
+    def _read_valid(self, path: Path, stamp: bytes, n_rows: int | None) -> pd.DataFrame | None:
+        return self._check(path, stamp, n_rows)[0]
 
     def read_compacted(self, level: Level) -> pd.DataFrame | None:
         """All rows of a compacted level, or None if absent or invalid."""
@@ -430,13 +666,27 @@ class Store:
         parts = [self.read_chunk(level, c) for c in range(self.settings.n_chunks)]
         if any(p is None for p in parts):
             raise ValueError(f"level {level} is not finished")
+        codes = sorted({self._file_code(self.chunk_path(level, c)) for c in range(self.settings.n_chunks)} - {None})
         self._write(pd.concat(parts, ignore_index=True), self.compact_path(level), self._stamp(level, "all"),
-                    {"ldpend_provenance": _provenance(), "ldpend_seconds": seconds})
+                    {"ldpend_provenance": _provenance(), "ldpend_seconds": seconds, "ldpend_code": codes})
         shutil.rmtree(self.path / "points" / level.name, ignore_errors=True)
 
-    def write_chunk(self, level: Level, chunk: int, df: pd.DataFrame, seconds: float = math.nan):
+    def write_chunk(self, level: Level, chunk: int, df: pd.DataFrame, seconds: float = math.nan,
+                    code: str | None = None):
         self._write(df, self.chunk_path(level, chunk), self._stamp(level, chunk),
-                    {"ldpend_provenance": _provenance(), "ldpend_seconds": seconds})
+                    {"ldpend_provenance": _provenance(), "ldpend_seconds": seconds,
+                     "ldpend_code": [code or code_version(self.settings.mode)]})
+
+    @staticmethod
+    def _file_code(path: Path):
+        import pyarrow.parquet as pq
+
+        try:
+            meta = pq.read_schema(path).metadata or {}
+            codes = json.loads(meta.get(b"ldpend_code", b"null"))
+        except Exception:
+            return None
+        return None if not codes else "; ".join(codes)
 
     def level_done(self, level: Level) -> bool:
         if self._read_valid(self.level_path(level), self._stamp(level, None), 1) is not None:
@@ -477,12 +727,56 @@ class Store:
             total += float(json.loads(meta.get(b"ldpend_seconds", b"NaN")))
         return total
 
+    # -- reading a whole store ------------------------------------------------------
+    def read_folder(self, kind: str) -> pd.DataFrame | None:
+        """Every valid file of ``points/`` or ``levels/``, concatenated (None if there is none).
 
-def _client(scheduler, n_workers):
+        Each file is checked against what its path promises (level, chunk, settings, row count,
+        content hash); a file that fails is reported by a warning and left out, never served.
+        A level's compacted file is preferred to its chunk files when both exist (a crash
+        during compaction), so no point is read twice.
+        """
+        folder = self.path / kind
+
+        def listing():
+            files = sorted(folder.rglob("*.parquet")) if folder.exists() else []
+            return [f for f in files
+                    if not (f.name.startswith("chunk_") and (f.parent.parent / f"{f.parent.name}.parquet").exists())]
+
+        def read(f):
+            what = _parse_name(f.relative_to(folder))
+            if what is None:
+                return None, "not a file name of the store's layout"
+            key, chunk = what
+            if kind == "levels":
+                if chunk is None:
+                    return self._check(f, self._pair_stamp(*key), None)
+                if chunk != "all":
+                    return None, "not a file name of the store's layout"
+                return self._check(f, self._stamp(key, None), 1)
+            if chunk is None:
+                return None, "not a file name of the store's layout"
+            n = self.settings.n_points if chunk == "all" else self.settings.chunk_length(chunk)
+            if chunk != "all" and not 0 <= chunk < self.settings.n_chunks:
+                return None, "a chunk beyond the store's settings"
+            return self._check(f, self._stamp(key, chunk), n)
+
+        return _read_files(listing, read)
+
+
+class ClusterError(RuntimeError):
+    """The Dask cluster of a sweep cannot be reached or was lost; the store keeps every finished task."""
+
+
+def _client(scheduler, n_workers, connect_timeout):
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
-        return Client(scheduler), None
+        try:
+            return Client(scheduler, timeout=connect_timeout), None
+        except (OSError, TimeoutError) as exc:
+            raise ClusterError(f"--scheduler {scheduler}: no Dask scheduler answered within {connect_timeout:g} s "
+                               f"({type(exc).__name__}); check the address and that the scheduler runs") from None
     n = n_workers or os.cpu_count() or 1
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -491,42 +785,107 @@ def _client(scheduler, n_workers):
     return Client(cluster), cluster
 
 
+def _gather(client, futures, on_result, *, scheduler, worker_timeout, poll=1.0):
+    """Hand each finished task to ``on_result`` as it completes; stop on a lost cluster.
+
+    Raises :class:`ClusterError` when the scheduler is lost, or when no worker has been
+    connected for ``worker_timeout`` seconds while tasks remain.
+    """
+    from distributed import wait
+
+    where = f"the Dask scheduler at {scheduler}" if scheduler else "the local Dask cluster"
+    resume = "every finished task is in the store: rerun the same command to resume"
+    pending = set(futures)
+    alone_since = None
+    while pending:
+        try:
+            finished, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            finished = set()
+        if client.status != "running":
+            raise ClusterError(f"lost {where}; {resume}")
+        for fut in finished:
+            if fut.status == "cancelled":
+                raise ClusterError(f"{where} cancelled the task {fut.key} (scheduler restarted or lost); {resume}")
+            on_result(futures[fut], fut.result())
+        if finished:
+            alone_since = None
+            continue
+        try:
+            n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
+        except Exception:
+            raise ClusterError(f"lost {where}; {resume}") from None
+        if n_workers:
+            alone_since = None
+        elif alone_since is None:
+            alone_since = time.monotonic()
+        elif time.monotonic() - alone_since > worker_timeout:
+            raise ClusterError(f"{where} has had no worker for {worker_timeout:g} s with {len(pending)} tasks "
+                               f"left; {resume} once workers are back")
+
+
 def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", scheduler=None, n_workers=None,
-              progress=True, log=None) -> pd.DataFrame:
+              progress=True, log=None, mix_code=False, connect_timeout=10.0, worker_timeout=120.0) -> pd.DataFrame:
     """Run (or resume) a sweep over ``levels`` into the store at ``path``; return the level summaries.
 
     Parameters
     ----------
     path : str or Path
-        The store directory (created if absent; refused if written with other settings).
+        The store directory (created if absent; refused if written with other settings, or while
+        another process writes it).
     levels : list of Level
         From :func:`make_grid` or :func:`paper_grid`.
     settings : SweepSettings
     executor : {"dask", "serial"}
         Dask (a local cluster unless ``scheduler`` is given) or this process.
     scheduler : str, optional
-        Address of a running Dask scheduler.
+        Address of a running Dask scheduler; it must answer within ``connect_timeout`` seconds,
+        before the store is touched.
     n_workers : int, optional
         Workers of the local cluster (default: one per core).
     progress : bool
         Progress bar (points done, time left) on stderr.
     log : callable, optional
         Receives one-line messages (default: print to stderr).
+    mix_code : bool
+        Add rows computed by this code (:func:`code_version`) to a store that holds rows of
+        another code version (refused by default).
+    connect_timeout, worker_timeout : float
+        Seconds to wait for the scheduler, and for a worker while none is connected; past them
+        the run stops with :class:`ClusterError`, the store resumable.
     """
     from tqdm import tqdm
 
     say = log or (lambda msg: print(msg, file=sys.stderr))
     if executor not in ("dask", "serial"):
         raise ValueError(f"executor must be 'dask' or 'serial', got {executor!r}")
+    connect_timeout = _validate.positive_scalar("connect_timeout", connect_timeout)
+    worker_timeout = _validate.positive_scalar("worker_timeout", worker_timeout)
     levels = sorted(set(levels))
     if not levels:
         raise ValueError("the grid is empty: nothing to sweep")
     for lv in levels:
         DoublePendulum(lv.alpha, lv.sigma).check_energy(lv.energy)
-    store = Store.open(path, settings)
-    store.record_grid(levels)
+    client = cluster = None
+    if executor == "dask" and scheduler is not None:  # an unreachable scheduler is refused before the store is made
+        client, cluster = _client(scheduler, n_workers, connect_timeout)
+    try:
+        with Store.open(path, settings, write=True) as store:
+            return _run(store, levels, settings, executor, client, scheduler, n_workers, connect_timeout,
+                        worker_timeout, progress, say, mix_code, tqdm)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def _run(store, levels, settings, executor, client, scheduler, n_workers, connect_timeout, worker_timeout,
+         progress, say, mix_code, tqdm):
     done_before = {lv: store.done_chunks(lv) for lv in levels}
     todo = [(lv, c) for lv in levels for c in range(settings.n_chunks) if c not in done_before[lv]]
+    code = code_version(settings.mode)
+    if todo:
+        store.admit_code(code, mix_code)
+    store.record_grid(levels)
     remaining = {lv: sum(1 for l2, _ in todo if l2 == lv) for lv in levels}
     n_total = len(levels) * settings.n_points
     n_todo = sum(settings.chunk_length(c) for _, c in todo)
@@ -547,34 +906,33 @@ def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", schedul
     bar = tqdm(total=n_total, initial=n_total - n_todo, unit="pt", desc="sweep", disable=not progress,
                file=sys.stderr, smoothing=0.05)
 
-    def done(lv, c, df):
-        store.write_chunk(lv, c, df, df.attrs.get("seconds", math.nan))
+    def done(task, df):
+        lv, c = task
+        store.write_chunk(lv, c, df, df.attrs.get("seconds", math.nan), code)
         remaining[lv] -= 1
         bar.update(len(df))
         if remaining[lv] == 0:
             finish_level(lv)
 
+    own = None
     try:
         if todo and executor == "serial":
             for lv, c in todo:
-                done(lv, c, run_task(settings, lv, c))
+                done((lv, c), run_task(settings, lv, c))
         elif todo:
-            from distributed import as_completed
-
-            client, cluster = _client(scheduler, n_workers)
+            if client is None:
+                client, own = _client(None, n_workers, connect_timeout)
             try:
                 link = getattr(client, "dashboard_link", None)
                 if link:
                     say(f"Dask dashboard: {link}")
                 futures = {client.submit(run_task, settings, lv, c, pure=False, key=f"ldpend-{lv.name}-{c}"): (lv, c)
                            for lv, c in todo}
-                for fut in as_completed(futures):
-                    lv, c = futures[fut]
-                    done(lv, c, fut.result())
+                _gather(client, futures, done, scheduler=scheduler, worker_timeout=worker_timeout)
             finally:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
+                if own is not None:
+                    client.close()
+                    own.close()
     finally:
         bar.close()
     for lv in levels:  # levels finished in an earlier run whose summary was not written
@@ -588,55 +946,68 @@ def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", schedul
 def read_points(path) -> pd.DataFrame:
     """Every stored point of a store, one row per point (all columns, α, σ, H0 included).
 
-    A level's compacted file is preferred to its chunk files when both exist (a crash during
-    compaction), so no point is read twice.
+    Only files that are what their path promises are read (:meth:`Store.read_folder`): a torn,
+    corrupted or foreign file is reported by a warning and left out (the next run of the sweep
+    recomputes it).  A level's compacted file is preferred to its chunk files when both exist (a
+    crash during compaction), so no point is read twice.  Raises :class:`StoreError` if ``path``
+    is not a store.
     """
-    folder = Path(path) / "points"
-
-    def listing():
-        files = sorted(folder.rglob("*.parquet")) if folder.exists() else []
-        return [f for f in files
-                if not (f.name.startswith("chunk_") and (f.parent.parent / f"{f.parent.name}.parquet").exists())]
-
-    df = _read_files(listing)
+    df = Store.open(path, None, create=False).read_folder("points")
     if df is None:
         return pd.DataFrame(columns=POINT_COLUMNS)
     return df.sort_values(["alpha", "sigma", "energy", "index"], kind="stable").reset_index(drop=True)
 
 
-def _read_files(listing, attempts=5):
+def _read_files(listing, read=None, attempts=5):
     """Concatenate the Parquet files that ``listing()`` names (None if there are none).
 
-    A sweep running beside the reader merges finished files and removes the parts; a file that
-    vanishes between the listing and its reading makes the whole listing be taken again.
+    ``read(path)`` returns ``(DataFrame, None)`` or ``(None, reason)``; a file with a reason is
+    left out with a warning.  A sweep running beside the reader merges finished files and
+    removes the parts; a file that vanishes between the listing and its reading makes the whole
+    listing be taken again.
     """
+    if read is None:
+        def read(f):
+            return pd.read_parquet(f), None
+
     for attempt in range(attempts):
         files = listing()
         if not files:
             return None
         try:
-            return pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+            parts, bad = [], []
+            for f in files:
+                df, reason = read(f)
+                if reason == "missing":
+                    raise FileNotFoundError(f)
+                if df is None:
+                    bad.append(f"{f} ({reason})")
+                else:
+                    parts.append(df)
         except FileNotFoundError:
             if attempt == attempts - 1:
                 raise
             time.sleep(0.2)
+            continue
+        if bad:
+            warnings.warn(f"{len(bad)} file(s) of the store not read, the next run of the sweep recomputes "
+                          f"them: {'; '.join(bad)}", stacklevel=3)
+        return pd.concat(parts, ignore_index=True) if parts else None
 
 
 def read_levels(path) -> pd.DataFrame:
     """The per-level summaries of a store: thresholds, modality and chaotic fraction per indicator.
 
     Reads the merged file of each (alpha, sigma) and any single-level files beside it (levels
-    finished after the merge, or a crash during it); a level is never counted twice.
+    finished after the merge, or a crash during it); a level is never counted twice.  Files are
+    checked as by :func:`read_points`.  Raises :class:`StoreError` if ``path`` is not a store.
     """
-    df = _read_dir(Path(path) / "levels", None, ["alpha", "sigma", "energy"])
-    return df.drop_duplicates(["alpha", "sigma", "energy"]).reset_index(drop=True)
-
-
-def _read_dir(folder: Path, columns, order) -> pd.DataFrame:
-    df = _read_files(lambda: sorted(folder.rglob("*.parquet")) if folder.exists() else [])
+    order = ["alpha", "sigma", "energy"]
+    df = Store.open(path, None, create=False).read_folder("levels")
     if df is None:
-        return pd.DataFrame(columns=columns or order)
-    return df.sort_values(order, kind="stable").reset_index(drop=True)
+        return pd.DataFrame(columns=order)
+    df = df.sort_values(order, kind="stable").reset_index(drop=True)
+    return df.drop_duplicates(order).reset_index(drop=True)
 
 
 def sweep_status(path) -> pd.DataFrame:
@@ -758,7 +1129,7 @@ def compare_stores(a, b, indicators=INDICATORS, by=()):
     Parameters
     ----------
     a, b : path-like
-        Store directories (or any folders with the ``points/`` and ``levels/`` layout).
+        Store directories.
     indicators : sequence of str
         Which of D, R, C, S.
     by : sequence of str

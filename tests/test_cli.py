@@ -163,7 +163,8 @@ def test_plot_draws_figures_from_a_store(tmp_path, capsys):
     settings = S.SweepSettings(tau=60.0, n_points=12, chunk_size=6, profile="test")
     S.run_sweep(store, S.make_grid([1.0], [1.0, 8.0], [5.0, 20.0]), settings, executor="serial", progress=False,
                 log=lambda m: None)
-    S.Store.open(store).record_grid(S.make_grid([2.0], [1.0], [5.0]))  # requested, never computed
+    with S.Store.open(store, write=True) as writer:
+        writer.record_grid(S.make_grid([2.0], [1.0], [5.0]))  # requested, never computed
     levels = S.read_levels(store)
     out = tmp_path / "fig" / "map.png"
     argv = ["plot", "map", "--store", str(store), "--out", str(out), "--table", str(tmp_path / "map.csv")]

@@ -23,6 +23,15 @@ def _contents(path):
     return files, S.read_points(path), S.read_levels(path).drop(columns=["seconds"])
 
 
+def _rewrite(store_path, file, df):
+    """Replace a store file's rows by ``df``, as a valid file of the store (its stamp kept, its hash redone)."""
+    import pyarrow.parquet as pq
+
+    stamp = pq.read_schema(file).metadata[b"ldpend_task"]
+    with S.Store.open(store_path, write=True) as store:
+        store._write(df, file, stamp)
+
+
 def _assert_same_store(a, b):
     fa, pa, la = _contents(a)
     fb, pb, lb = _contents(b)
@@ -140,7 +149,7 @@ def test_rerun_computes_only_what_is_missing_and_repairs_corrupt_files(reference
     messages = []
     S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
     assert "0 to compute in 0 tasks" in messages[0]
-    store = S.Store(path, SETTINGS)
+    store = S.Store.open(path, SETTINGS)  # for reading
     assert not list(path.rglob("chunk_*.parquet"))  # finished levels are compacted
     merged = store.compact_path(LEVELS[1])
     data = merged.read_bytes()
@@ -152,7 +161,8 @@ def test_rerun_computes_only_what_is_missing_and_repairs_corrupt_files(reference
     _assert_same_store(reference, path)
     # a crash during compaction leaves the merged file and some chunk files: read once, not twice
     lv = LEVELS[0]
-    store.write_chunk(lv, 0, store.read_chunk(lv, 0))
+    with S.Store.open(path, SETTINGS, write=True) as writer:
+        writer.write_chunk(lv, 0, writer.read_chunk(lv, 0))
     pd.testing.assert_frame_equal(S.read_points(path), S.read_points(reference))
     S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
     assert "0 to compute in 0 tasks" in messages[-1]
@@ -160,19 +170,23 @@ def test_rerun_computes_only_what_is_missing_and_repairs_corrupt_files(reference
 
 def test_chunk_files_of_an_unfinished_level_are_kept_and_used(tmp_path):
     path = tmp_path / "partial"
-    store = S.Store.open(path, SETTINGS)
+    store = S.Store.open(path, SETTINGS, write=True)
     lv = LEVELS[0]
     store.write_chunk(lv, 0, S.run_task(SETTINGS, lv, 0))
+    store.close()
     assert store.done_chunks(lv) == {0}
     assert store.read_compacted(lv) is None and len(S.read_points(path)) == 2
 
 
 def test_other_settings_are_refused_and_nothing_is_touched(reference, tmp_path):
-    before = {p: p.stat().st_mtime_ns for p in reference.rglob("*")}
+    def data():  # what the store holds (the writer's lock file aside)
+        return {p: p.stat().st_mtime_ns for p in reference.rglob("*") if p.name != ".lock"}
+
+    before = data()
     other = S.SweepSettings(tau=61.0, n_points=12, chunk_size=2, profile="test")
     with pytest.raises(ValueError, match="other settings"):
         S.run_sweep(reference, LEVELS, other, executor="serial", progress=False)
-    assert {p: p.stat().st_mtime_ns for p in reference.rglob("*")} == before
+    assert data() == before
     junk = tmp_path / "junk"
     junk.mkdir()
     (junk / "notes.txt").write_text("mine")
@@ -258,14 +272,12 @@ def test_compare_stores_finds_what_changed(reference, tmp_path):
     pts = pd.read_parquet(pts_file)
     pts["S"] *= 1e3
     pts.loc[pts.index[0], "LD"] *= 1.0 + 1e-6
-    pts.to_parquet(pts_file)
-    summ = S.read_levels(other)
-    row = summ[summ.sigma == lv.sigma].copy()
+    _rewrite(other, pts_file, pts)
+    summ_file = S.Store.open(other).pair_path(lv)
+    row = pd.read_parquet(summ_file)
     row["fraction_S"] = 1.0 - row["fraction_S"]
     row["modality_S"] = 3 - row["modality_S"]
-    shutil.rmtree(other / "levels")
-    (other / "levels").mkdir()
-    pd.concat([summ[summ.sigma != lv.sigma], row]).to_parquet(other / "levels" / "all.parquet")
+    _rewrite(other, summ_file, row)
     diff, levels = S.compare_stores(reference, other)
     d = diff.set_index("indicator")
     assert d.loc["S", "modality_flips"] == 1 and d.loc["D", "modality_flips"] == 0
@@ -287,11 +299,11 @@ def test_compare_stores_finds_what_changed(reference, tmp_path):
     for f in (moved / "points").rglob("*.parquet"):
         df = pd.read_parquet(f)
         df["theta1"] += 1e-3
-        df.to_parquet(f)
+        _rewrite(moved, f, df)
     with pytest.raises(ValueError, match="same points"):
         S.compare_stores(reference, moved)
     empty = tmp_path / "empty"
-    (empty / "levels").mkdir(parents=True)
+    S.Store.open(empty, SETTINGS, write=True).close()
     with pytest.raises(ValueError, match="no level in common"):
         S.compare_stores(reference, empty)
 
@@ -304,9 +316,9 @@ def test_study_cost_scales_the_coarse_store_by_the_full_one(reference, tmp_path)
         path = tmp_path / name
         shutil.copytree(reference, path)
         shutil.rmtree(path / "levels")
-        store = S.Store.open(path)
-        for lv in LEVELS:
-            store.summarize_level(lv, seconds=seconds[lv.sigma])
+        with S.Store.open(path, write=True) as store:
+            for lv in LEVELS:
+                store.summarize_level(lv, seconds=seconds[lv.sigma])
         return path
 
     n = SETTINGS.n_points
