@@ -105,6 +105,7 @@ def _parser():
                      help="error scale of the angles in paper mode (wrapped: |θ| capped at π; raw: as SciPy)")
     ind.add_argument("--chunk", type=int, default=None, help="points per batch written to the partial file")
     ind.add_argument("--out", type=Path, required=True, help="output CSV file")
+    ind.add_argument("--force", action="store_true", help="replace --out if it exists")
     ind.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
 
     info = sub.add_parser("info", formatter_class=_Formatter, help="critical energies and equilibria",
@@ -122,6 +123,7 @@ def _parser():
     ps.add_argument("--t-max", type=_float("t-max"), default=1000.0, help="integration time per orbit")
     ps.add_argument("--rtol", type=_float("rtol"), default=1e-10, help="relative (= absolute) tolerance")
     ps.add_argument("--out", type=Path, required=True, help="output CSV file")
+    ps.add_argument("--force", action="store_true", help="replace --out if it exists")
 
     sa = sub.add_parser(
         "sali", formatter_class=_Formatter, help="SALI classification of points of the Poincaré section",
@@ -141,6 +143,7 @@ def _parser():
     sa.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
     sa.add_argument("--chunk", type=int, default=None, help="points per batch written to the partial file")
     sa.add_argument("--out", type=Path, required=True, help="output CSV file")
+    sa.add_argument("--force", action="store_true", help="replace --out if it exists")
     sa.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
 
     sw = sub.add_parser(
@@ -180,6 +183,12 @@ def _parser():
                     help="LD computation mode (fast: Taylor flow and cusp-aware quadrature; paper: the paper's DOP853)")
     sw.add_argument("--angles", choices=["wrapped", "raw"], default="wrapped", help="error scale of the angles")
     sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:port)")
+    sw.add_argument("--connect-timeout", type=_float("connect-timeout"), default=10.0,
+                    help="seconds to wait for --scheduler to answer, before the store is touched")
+    sw.add_argument("--worker-timeout", type=_float("worker-timeout"), default=120.0,
+                    help="seconds without any worker after which the run stops (the store resumes)")
+    sw.add_argument("--mix-code", action="store_true",
+                    help="add rows computed by this ldpend code to a store holding rows of another code version")
     sw.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: cores)")
     sw.add_argument("--serial", action="store_true", help="run the tasks in this process, without Dask")
     sw.add_argument("--no-progress", action="store_true", help="do not show the progress bar")
@@ -210,19 +219,53 @@ def _parser():
 def _read_points(path: Path):
     if not path.is_file():
         raise ValueError(f"--points: no such file {str(path)!r}")
-    df = pd.read_csv(path)
+    try:
+        df = pd.read_csv(path)
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"--points: {str(path)!r} is empty (needs a header theta1,p1 and one row per point)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise ValueError(f"--points: {str(path)!r} is not a CSV file ({exc})") from None
     missing = {"theta1", "p1"} - set(df.columns)
     if missing:
         raise ValueError(f"--points: {str(path)!r} lacks column(s) {sorted(missing)} (needs theta1, p1)")
     if len(df) == 0:
         raise ValueError(f"--points: {str(path)!r} holds no rows")
-    return df["theta1"].to_numpy(float), df["p1"].to_numpy(float)
+    out = []
+    for col in ("theta1", "p1"):
+        values = pd.to_numeric(df[col], errors="coerce")
+        bad = np.flatnonzero(values.isna().to_numpy())
+        if bad.size:
+            raise ValueError(f"--points: {str(path)!r}, column {col}: row {bad[0] + 1} is {df[col].iloc[bad[0]]!r}, "
+                             "not a number")
+        out.append(values.to_numpy(float))
+    return out[0], out[1]
+
+
+def _check_out(path: Path, force: bool, resumable: Path | None = None, name: str = "--out"):
+    """Refuse, before any computation, an output path that cannot or should not be written.
+
+    An existing file is replaced only with ``--force``, or when ``resumable`` (the run's partial
+    file) exists: then the command resumes the same run.
+    """
+    if path.is_dir():
+        raise ValueError(f"{name} {str(path)!r} is a directory; give a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise ValueError(f"{name}: directory {str(parent)!r} does not exist; create it or give another path")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ValueError(f"{name} {str(path)!r} is not writable; give a writable path")
+    if path.exists() and not force and not (resumable is not None and resumable.exists()):
+        raise ValueError(f"{name} {str(path)!r} exists; pass --force to replace it, or give another path")
 
 
 def _atomic_write_csv(df: pd.DataFrame, path: Path):
-    tmp = path.with_name(path.name + ".tmp")
-    df.to_csv(tmp, index=False)
-    os.replace(tmp, path)
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    try:
+        df.to_csv(tmp, index=False)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def _section_points(args, pend, energy):
@@ -248,8 +291,6 @@ def _run_resumable(out: Path, settings: dict, theta1, p1, columns, int_columns, 
     """
     from tqdm import tqdm
 
-    if out.parent and not out.parent.exists():
-        raise ValueError(f"--out: directory {str(out.parent)!r} does not exist")
     partial = out.with_name(out.name + ".partial.csv")
     meta = out.with_name(out.name + ".partial.json")
     all_columns = list(columns) + ["complete"]
@@ -318,6 +359,7 @@ def _cmd_indicators(args):
     _validate.spacing(args.spacing)
     _validate.ld_exponent(args.p)
     chunk = _default_chunk(args, 16)
+    _check_out(args.out, args.force, args.out.with_name(args.out.name + ".partial.csv"))
     theta1, p1 = _section_points(args, pend, energy)
     settings = {"command": "indicators", "alpha": pend.alpha, "sigma": pend.sigma, "energy": energy,
                 "tau": args.tau, "rtol": args.rtol, "atol": atol, "spacing": args.spacing, "p": args.p,
@@ -361,6 +403,7 @@ def _cmd_sali(args):
     atol = args.rtol if args.atol is None else args.atol
     _check(args.t_final, args.threshold, args.renorm_interval, args.rtol, atol, 1)  # before anything is written
     chunk = _default_chunk(args, 4)
+    _check_out(args.out, args.force, args.out.with_name(args.out.name + ".partial.csv"))
     theta1, p1 = _section_points(args, pend, energy)
     settings = {"command": "sali", "alpha": pend.alpha, "sigma": pend.sigma, "energy": energy,
                 "t_final": args.t_final, "threshold": args.threshold, "renorm_interval": args.renorm_interval,
@@ -403,6 +446,7 @@ def _cmd_poincare(args):
     import ldpend as L
 
     pend = L.DoublePendulum(args.alpha, args.sigma)
+    _check_out(args.out, args.force)
     theta1, p1 = _read_points(args.points)
     df = L.poincare_section(pend, args.energy, theta1, p1, args.t_max, rtol=args.rtol, atol=args.rtol)
     _atomic_write_csv(df, args.out)
@@ -420,6 +464,10 @@ def _cmd_plot(args):
     _validate.positive_int("dpi", args.dpi)
     if args.out.suffix.lower() not in (".png", ".pdf", ".svg"):
         raise ValueError(f"--out must end in .png, .pdf or .svg, got {str(args.out)!r}")
+    if args.out.is_dir():
+        raise ValueError(f"--out {str(args.out)!r} is a directory; give a file name")
+    if args.table is not None and args.table.is_dir():
+        raise ValueError(f"--table {str(args.table)!r} is a directory; give a file name")
     levels, status = S.read_complete_levels(args.store)
     done = levels[["alpha", "sigma"]].drop_duplicates()
     if done.empty:
@@ -455,6 +503,9 @@ def _cmd_sweep(args):
         status = S.sweep_status(args.store)
         store = S.Store.open(args.store, None, create=False)
         print(f"store {args.store}: settings {store.settings.as_dict()}")
+        codes = store.codes()
+        print("rows computed by: " + ("; ".join(codes) if codes else
+                                      "(not recorded: a store of an older format)" if store.format < 2 else "(none yet)"))
         if status.empty:
             print("no levels requested yet")
         else:
@@ -477,8 +528,17 @@ def _cmd_sweep(args):
         spacing=args.spacing, p=args.p, angles=args.angles, mode=args.mode, n_points=args.n_points, chunk_size=args.chunk_size,
         seed=args.seed)
     levels = S.make_grid(alphas, sigmas, args.energies, n_below=args.n_below, n_above=args.n_above)
+    if args.scheduler is not None:  # a lost scheduler is reported in one line below, not by Dask's reconnect log
+        import logging
+
+        import distributed  # noqa: F401  (configures its loggers on import; quieted after)
+
+        for name in ("distributed", "distributed.client"):
+            logging.getLogger(name).setLevel(logging.CRITICAL)
     summary = S.run_sweep(args.store, levels, settings, executor="serial" if args.serial else "dask",
-                          scheduler=args.scheduler, n_workers=args.workers, progress=not args.no_progress)
+                          scheduler=args.scheduler, n_workers=args.workers, progress=not args.no_progress,
+                          mix_code=args.mix_code, connect_timeout=args.connect_timeout,
+                          worker_timeout=args.worker_timeout)
     mine = summary.merge(pd.DataFrame([{"alpha": lv.alpha, "sigma": lv.sigma, "energy": lv.energy} for lv in levels]))
     print(f"{len(mine)} levels in {args.store} ({settings.n_points} points each, tau={settings.tau:g}, "
           f"rtol={settings.rtol:g}, mode={settings.mode})")
@@ -501,11 +561,24 @@ def main(argv=None) -> int:
         return 0
     handler = {"indicators": _cmd_indicators, "info": _cmd_info, "poincare": _cmd_poincare,
                "sweep": _cmd_sweep, "sali": _cmd_sali, "plot": _cmd_plot}[args.command]
+    from .sweep import ClusterError
+
     try:
         return handler(args)
     except ValueError as exc:
         print(f"ldpend {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except ClusterError as exc:
+        print(f"ldpend {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:  # disk full, read-only file system, permissions, during a run
+        where = f" {exc.filename!r}" if exc.filename else ""
+        again = ("; every finished task is in the store: fix it and rerun the same command to resume"
+                 if args.command == "sweep" else
+                 "; the rows computed so far are in the partial file: fix it and rerun to resume"
+                 if args.command in ("indicators", "sali") else "")
+        print(f"ldpend {args.command}: error: cannot write{where}: {exc.strerror or exc}{again}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("interrupted; rerun the same command to resume", file=sys.stderr)
         return 130

@@ -21,13 +21,29 @@ Workers only compute; the driver writes every result, so workers need no shared 
     levels/alpha_1.0/sigma_8.0/energy_16.025.parquet               one row per finished level,
     levels/alpha_1.0/sigma_8.0.parquet                             merged per (α, σ) at the end of a run
 
-Every file is written to a temporary name and renamed, so it is whole or absent.  A chunk file
-that cannot be read, has the wrong number of rows, or carries another task's or another
-setting's stamp is treated as missing and recomputed, never read as data.  Rerunning the same
-sweep computes only what is missing.  A store written with other settings is refused before
-anything is computed.  Read it with :func:`read_points` / :func:`read_levels`, or directly with
+Every file is written to a temporary name unique to its writer and renamed, so it is whole or
+absent.  Each carries in its Parquet metadata a stamp (its level, its chunk, the settings'
+digest), the SHA-256 of its columns and metadata, and the code version that computed its rows
+(:func:`code_version`).  A file that cannot be read, has the wrong number of rows, carries
+another task's or another setting's stamp, or fails its hash is treated as missing and
+recomputed, never read as data; :func:`read_points` / :func:`read_levels` report such a file by
+a warning and leave it out, and raise on a path that is not a store.  Rerunning the same sweep
+computes only what is missing.
+
+**One writer.** A sweep holds an exclusive lock (``flock`` on ``<store>/.lock``) from before it
+reads the manifest to its end; a second writer is refused at once with the holder's host, pid
+and start time.  The kernel drops the lock when its holder dies, so a killed sweep's store is
+taken over by the next run, which removes the dead writer's temporary files.  (``flock`` needs a
+local file system or NFSv4; readers take no lock.)  A store written with other settings, or
+whose rows were computed by another code version, is refused before anything is computed
+(``mix_code=True``, ``--mix-code``, adds this code's rows; ``--status`` lists the versions).
+Read a store with :func:`read_points` / :func:`read_levels`, or directly with
 ``pandas.read_parquet``, ``pyarrow.dataset`` or ``dask.dataframe.read_parquet`` on
-``points/`` or ``levels/``: every column (α, σ, H0 included) is inside the files.
+``points/`` or ``levels/`` (unchecked): every column (α, σ, H0 included) is inside the files.
+
+**Cluster faults.** A scheduler given by address must answer within ``connect_timeout`` before
+the store is touched; losing it during a run, or having no worker for ``worker_timeout``
+seconds, ends the run with :class:`ClusterError`; the store keeps every finished task.
 
 **The paper's grid** (:func:`paper_grid`): α_i = 2^i, σ_j = 2^j, i, j ∈ {−4..4}, and per pair 170
 energies: 40 spread uniformly over [H1, H4) and 130 above H4 in unit steps.  The paper does not
@@ -309,9 +325,14 @@ class StoreError(ValueError):
     """A store cannot be used as asked (held by another writer, other settings, other code, not a store)."""
 
 
-def _content_hash(table) -> str:
-    """SHA-256 of a table's column names and values (independent of the Parquet encoding)."""
+def _content_hash(table, metadata: dict) -> str:
+    """SHA-256 of a table's column names and values and its metadata (independent of the Parquet encoding).
+
+    ``metadata`` is the schema's key-value metadata; the hash's own key is left out.
+    """
     h = hashlib.sha256()
+    for key in sorted(k for k in metadata if k not in (b"ldpend_sha256", b"ARROW:schema")):
+        h.update(key + b"\0" + metadata[key] + b"\0")
     for name, column in zip(table.column_names, table.columns):
         values = column.to_numpy()
         h.update(name.encode())
@@ -590,9 +611,9 @@ class Store:
         meta = dict(table.schema.metadata or {})
         meta[b"ldpend_task"] = stamp
         meta[b"ldpend_settings"] = json.dumps(self.settings.as_dict(), sort_keys=True).encode()
-        meta[b"ldpend_sha256"] = _content_hash(table).encode()
         for k, v in (extra or {}).items():
             meta[k.encode()] = json.dumps(v).encode()
+        meta[b"ldpend_sha256"] = _content_hash(table, meta).encode()
         table = table.replace_schema_metadata(meta)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = self._tmp_name(path)
@@ -622,12 +643,15 @@ class Store:
             return None, f"{table.num_rows} rows where {n_rows} belong"
         if self.format >= 2:
             try:
-                ok = meta.get(b"ldpend_sha256") == _content_hash(table).encode()
+                ok = meta.get(b"ldpend_sha256") == _content_hash(table, meta).encode()
             except Exception:
                 ok = False
             if not ok:
                 return None, "content does not match its SHA-256 (corrupted)"
-        return table.to_pandas(), None
+        try:
+            return table.to_pandas(), None
+        except Exception as exc:  # a legacy file's pandas metadata torn
+            return None, f"unreadable ({type(exc).__name__})"
 
     def _read_valid(self, path: Path, stamp: bytes, n_rows: int | None) -> pd.DataFrame | None:
         return self._check(path, stamp, n_rows)[0]
@@ -774,9 +798,9 @@ def _client(scheduler, n_workers, connect_timeout):
     if scheduler is not None:
         try:
             return Client(scheduler, timeout=connect_timeout), None
-        except (OSError, TimeoutError) as exc:
-            raise ClusterError(f"--scheduler {scheduler}: no Dask scheduler answered within {connect_timeout:g} s "
-                               f"({type(exc).__name__}); check the address and that the scheduler runs") from None
+        except (OSError, TimeoutError) as exc:  # a wrong address: the user's mistake, told before any work
+            raise ValueError(f"--scheduler {scheduler}: no Dask scheduler answered within {connect_timeout:g} s "
+                             f"({type(exc).__name__}); check the address and that the scheduler runs") from None
     n = n_workers or os.cpu_count() or 1
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -791,6 +815,8 @@ def _gather(client, futures, on_result, *, scheduler, worker_timeout, poll=1.0):
     Raises :class:`ClusterError` when the scheduler is lost, or when no worker has been
     connected for ``worker_timeout`` seconds while tasks remain.
     """
+    from concurrent.futures import CancelledError
+
     from distributed import wait
 
     where = f"the Dask scheduler at {scheduler}" if scheduler else "the local Dask cluster"
@@ -800,15 +826,24 @@ def _gather(client, futures, on_result, *, scheduler, worker_timeout, poll=1.0):
     while pending:
         try:
             finished, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
+            if client.status != "running":
+                raise CancelledError("the client is not connected")
+            progressed = False
+            for fut in finished:
+                try:  # the result lives on a worker that may have died since: then it is recomputed
+                    result = fut.result(timeout=10 * poll)
+                except TimeoutError:
+                    pending.add(fut)
+                    continue
+                on_result(futures.pop(fut), result)  # the future is dropped: its worker frees the result
+                progressed = True
         except TimeoutError:
-            finished = set()
-        if client.status != "running":
-            raise ClusterError(f"lost {where}; {resume}")
-        for fut in finished:
-            if fut.status == "cancelled":
-                raise ClusterError(f"{where} cancelled the task {fut.key} (scheduler restarted or lost); {resume}")
-            on_result(futures[fut], fut.result())
-        if finished:
+            progressed = False
+        except (CancelledError, OSError) as exc:  # the scheduler went away and took the tasks with it
+            if isinstance(exc, CancelledError) or type(exc).__module__.startswith("distributed"):
+                raise ClusterError(f"lost {where}; {resume} once the scheduler is back") from None
+            raise
+        if progressed:
             alone_since = None
             continue
         try:

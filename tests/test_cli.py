@@ -193,3 +193,127 @@ def test_plot_draws_figures_from_a_store(tmp_path, capsys):
     assert main(["plot", "map", "--store", str(store), "--out", str(tmp_path / "x.jpg")]) == 2
     assert ".png, .pdf or .svg" in capsys.readouterr().err
     assert not bad.exists() and not (tmp_path / "x.jpg").exists()
+
+
+def _one_line_error(capsys, needle):
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    return err
+
+
+def test_points_files_that_are_empty_or_not_numbers(tmp_path, capsys):
+    out = str(tmp_path / "o.csv")
+    empty = tmp_path / "empty.csv"
+    empty.write_text("")
+    assert main(["indicators", *COMMON, "--points", str(empty), "--out", out]) == 2
+    _one_line_error(capsys, f"{str(empty)!r} is empty")
+    header = tmp_path / "header.csv"
+    header.write_text("theta1,p1\n")
+    assert main(["indicators", *COMMON, "--points", str(header), "--out", out]) == 2
+    _one_line_error(capsys, "holds no rows")
+    words = tmp_path / "words.csv"
+    words.write_text("theta1,p1\n0.1,0.2\n0.3,abc\n")
+    assert main(["sali", *COMMON, "--points", str(words), "--out", out]) == 2
+    _one_line_error(capsys, "column p1: row 2 is 'abc', not a number")
+    assert main(["poincare", *COMMON, "--points", str(words), "--out", out]) == 2
+    _one_line_error(capsys, str(words))
+    assert not list(tmp_path.glob("o.csv*"))
+
+
+def test_out_paths_are_checked_before_any_computation(tmp_path, capsys):
+    pts = tmp_path / "pts.csv"
+    pts.write_text("theta1,p1\n0.12,0.55\n")
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    cases = [
+        (["poincare", *COMMON, "--points", str(pts), "--out", str(folder)], "is a directory"),
+        (["poincare", *COMMON, "--points", str(pts), "--out", str(tmp_path / "no" / "ps.csv")], "does not exist"),
+        (_run_args(folder), "is a directory"),
+        (["sali", *COMMON, "--n", "2", "--seed", "1", "--out", str(tmp_path / "no" / "s.csv")], "does not exist"),
+        (["plot", "map", "--store", str(tmp_path), "--out", str(folder / "x.png"), "--table", str(folder)],
+         "--table"),
+    ]
+    for argv, needle in cases:
+        t0 = time.time()
+        assert main(argv) == 2
+        _one_line_error(capsys, needle)
+        assert time.time() - t0 < 5  # refused before computing
+    assert not list(folder.iterdir()) and not (tmp_path / "no").exists()
+
+
+def test_an_existing_out_is_replaced_only_with_force(tmp_path, capsys):
+    pts = tmp_path / "pts.csv"
+    pts.write_text("theta1,p1\n0.12,0.55\n")
+    out = tmp_path / "ps.csv"
+    out.write_text("precious\n")
+    argv = ["poincare", *COMMON, "--points", str(pts), "--t-max", "20", "--out", str(out)]
+    assert main(argv) == 2
+    _one_line_error(capsys, "exists; pass --force")
+    assert out.read_text() == "precious\n"
+    assert main([*argv, "--force"]) == 0 and len(pd.read_csv(out)) > 3
+    ind = tmp_path / "ind.csv"
+    ind.write_text("precious\n")
+    assert main(_run_args(ind)) == 2
+    assert ind.read_text() == "precious\n"
+
+
+def test_spacing_is_bounded(tmp_path, capsys):
+    assert main(_run_args(tmp_path / "o.csv", ["--spacing", "100"])) == 2
+    _one_line_error(capsys, "spacing must be <= 0.01")
+    argv = ["sweep", "--store", str(tmp_path / "s"), "--alpha", "1", "--sigma", "1", "--spacing", "0.5"]
+    assert main(argv) == 2
+    _one_line_error(capsys, "spacing must be <= 0.01")
+    assert not (tmp_path / "s").exists()
+
+
+def test_a_store_that_is_a_file_or_unwritable(tmp_path, capsys):
+    f = tmp_path / "store"
+    f.write_text("not a store")
+    argv = ["sweep", "--store", str(f), "--alpha", "1", "--sigma", "1", "--energies", "5", "--serial"]
+    assert main(argv) == 2
+    _one_line_error(capsys, "is a file, not a store directory")
+    assert main(["sweep", "--store", str(f), "--status"]) == 2
+    _one_line_error(capsys, "is a file")
+
+
+def test_disk_full_during_a_sweep_is_one_line_and_the_store_resumes(tmp_path, capsys, monkeypatch):
+    """ENOSPC at the third file written: one line, exit 1; after space is back the same command completes."""
+    import errno
+
+    from ldpend import sweep as S
+
+    real = S.Store._write
+    calls = []
+
+    def full(self, df, path, stamp, extra=None):
+        calls.append(path)
+        if len(calls) == 3:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        return real(self, df, path, stamp, extra)
+
+    store = tmp_path / "store"
+    argv = ["sweep", "--store", str(store), "--alpha", "1", "--sigma", "1", "--energies", "5", "--tau", "60",
+            "--n-points", "12", "--chunk-size", "2", "--profile", "test", "--serial", "--no-progress"]
+    monkeypatch.setattr(S.Store, "_write", full)
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "Traceback" not in "".join(err) and err[0].startswith("sweep ")  # the run's own first line
+    assert "No space left on device" in err[1] and "rerun the same command to resume" in err[1] and len(err) == 2
+    assert not list(store.rglob("*.tmp"))
+    monkeypatch.setattr(S.Store, "_write", real)
+    assert main(argv) == 0
+    assert "4 points already stored" in capsys.readouterr().err  # the two tasks written before the fault
+    assert len(S.read_points(store)) == 12 and S.sweep_status(store).chunks_done.sum() == 6
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes through read-only permissions")
+def test_a_read_only_store_is_refused_before_computing(tmp_path, capsys):
+    store = tmp_path / "store"
+    store.mkdir()
+    store.chmod(0o555)
+    try:
+        argv = ["sweep", "--store", str(store), "--alpha", "1", "--sigma", "1", "--energies", "5", "--serial"]
+        assert main(argv) == 2
+        _one_line_error(capsys, "not writable")
+    finally:
+        store.chmod(0o755)

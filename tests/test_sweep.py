@@ -1,13 +1,16 @@
 """Sweeps: grids, deterministic tasks, Dask execution, the resumable store."""
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import time
+import warnings
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 
 import ldpend as L
@@ -349,3 +352,305 @@ def test_reading_a_store_while_a_sweep_merges_its_files(reference, tmp_path):
     assert len(calls) == 2 and len(df) == len(S.read_points(reference))
     with pytest.raises(FileNotFoundError):
         S._read_files(lambda: [tmp_path / "gone.parquet"], attempts=2)
+
+
+# -- faults: levels, writers, foreign and corrupted files, code versions, clusters ------------
+
+def test_levels_are_normalised_to_floats(reference, tmp_path):
+    """Level(1, 8, 5) is Level(1.0, 8.0, 5.0): one level, one path, computed once."""
+    assert S.Level(1, 8, 5) == S.Level(1.0, 8.0, 5.0) and S.Level(1, 8, 5).name == S.Level(1.0, 8.0, 5.0).name
+    assert S.Level(np.float64(1), np.int64(8), 5).name == "alpha_1.0/sigma_8.0/energy_5.0"
+    for bad in (True, float("nan"), "1", None, float("inf")):
+        with pytest.raises(ValueError, match="finite number"):
+            S.Level(bad, 1.0, 5.0)
+    path = tmp_path / "store"
+    as_ints = [S.Level(1, 1, 5), S.Level(1, 8, 5)]
+    S.run_sweep(path, as_ints, SETTINGS, executor="serial", progress=False, log=lambda m: None)
+    messages = []
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
+    assert "0 to compute in 0 tasks" in messages[0]
+    _assert_same_store(reference, path)
+    status = S.sweep_status(path)
+    assert len(status) == 2 and (status.levels == 1).all()
+
+
+def test_a_second_writer_is_refused_at_once_naming_the_holder(reference, tmp_path):
+    import shutil
+
+    path = tmp_path / "store"
+    shutil.copytree(reference, path)
+    with S.Store.open(path, SETTINGS, write=True):
+        t0 = time.time()
+        with pytest.raises(S.StoreError, match=f"being written by pid {os.getpid()} on"):
+            S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=lambda m: None)
+        rc = subprocess.run([sys.executable, "-m", "ldpend.cli", "sweep", "--store", str(path), "--alpha", "1",
+                             "--sigma", "1", "--energies", "5", "--tau", "60", "--n-points", "12", "--chunk-size", "2",
+                             "--profile", "test", "--serial"], capture_output=True, text=True, timeout=120)
+        assert rc.returncode == 2 and f"pid {os.getpid()}" in rc.stderr and "Traceback" not in rc.stderr
+        assert time.time() - t0 < 60  # refused at once, not after computing
+        assert S.read_points(path).equals(S.read_points(reference))  # readers need no lock
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=lambda m: None)  # free again
+
+
+def test_a_killed_writers_lock_and_torn_files_are_taken_over(reference, tmp_path):
+    """flock dies with its holder: the next writer takes the store and removes the dead writer's *.tmp."""
+    import shutil
+
+    path = tmp_path / "store"
+    shutil.copytree(reference, path)
+    torn = path / "points" / "alpha_1.0" / "sigma_1.0" / "energy_5.0.parquet.999-dead.tmp"
+    torn.write_bytes(b"PAR1 half a file")
+    code = (f"import sys, time; from ldpend import sweep as S; "
+            f"s = S.Store.open({str(path)!r}, write=True); print('locked', flush=True); time.sleep(600)")
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert holder.stdout.readline().strip() == "locked"
+    with pytest.raises(S.StoreError, match=f"pid {holder.pid}"):
+        S.Store.open(path, SETTINGS, write=True)
+    holder.kill()
+    holder.wait()
+    with S.Store.open(path, SETTINGS, write=True) as store:
+        assert store.codes() and not torn.exists()
+    _assert_same_store(reference, path)
+
+
+@pytest.mark.parametrize("seeds", [(0, 0), (0, 1)], ids=["same-settings", "other-seeds"])
+def test_two_sweeps_racing_on_one_store(reference, tmp_path, seeds):
+    """Two CLI sweeps started together: one writes, the other is refused or finds the work done;
+    the store holds one set of settings and every file belongs to it."""
+    path = tmp_path / "race"
+    cmds = [[sys.executable, "-m", "ldpend.cli", "sweep", "--store", str(path), "--alpha", "1", "--sigma", "1", "8",
+             "--energies", "5", "--tau", "60", "--n-points", "12", "--chunk-size", "2", "--profile", "test",
+             "--serial", "--no-progress", "--seed", str(seed)] for seed in seeds]
+    procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in cmds]
+    outs = [p.communicate(timeout=300) for p in procs]
+    rcs = [p.returncode for p in procs]
+    assert 0 in rcs and set(rcs) <= {0, 2}, outs
+    for rc, (_, err) in zip(rcs, outs):
+        if rc == 2:
+            assert "being written by" in err or "other settings" in err
+            assert "Traceback" not in err
+    store = S.Store.open(path)
+    winner = store.settings.seed
+    assert winner in seeds
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no file of the store fails its checks
+        pts = S.read_points(path)
+    assert len(pts) == 24 and (S.sweep_status(path).chunks_done == 6).all()
+    if winner == 0:
+        pd.testing.assert_frame_equal(pts, S.read_points(reference))
+    meta = [pq.read_schema(f).metadata[b"ldpend_settings"] for f in path.rglob("*.parquet")]
+    assert {json.loads(m)["seed"] for m in meta} == {winner}
+
+
+def test_a_copied_in_file_is_reported_never_served(reference, tmp_path):
+    import shutil
+
+    path = tmp_path / "store"
+    shutil.copytree(reference, path)
+    store = S.Store.open(path)
+    a, b = LEVELS
+    shutil.copy(store.compact_path(a), store.compact_path(b))  # level a's valid file in level b's place
+    with pytest.warns(UserWarning, match="stamped for another level"):
+        pts = S.read_points(path)
+    assert set(pts.sigma) == {a.sigma} and len(pts) == SETTINGS.n_points  # a once, b not at all
+    assert store.done_chunks(b) == set()
+    messages = []
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=messages.append)
+    assert "12 to compute in 6 tasks" in messages[0]  # b recomputed
+    _assert_same_store(reference, path)
+
+
+def test_bit_flips_are_detected_or_harmless(reference, tmp_path):
+    """Single-bit flips at offsets across a points file: each is refused (and recomputed) or changes nothing."""
+    import shutil
+
+    path = tmp_path / "store"
+    shutil.copytree(reference, path)
+    store = S.Store.open(path)
+    f = store.compact_path(LEVELS[0])
+    good = f.read_bytes()
+    want = store.read_compacted(LEVELS[0])
+    offsets = np.unique(np.linspace(0, len(good) - 1, 160).astype(int))
+    outcomes = {"detected": 0, "harmless": 0}
+    for off in offsets:
+        bad = bytearray(good)
+        bad[off] ^= 1 << int(off % 8)
+        f.write_bytes(bytes(bad))
+        got = store.read_compacted(LEVELS[0])
+        if got is None:
+            outcomes["detected"] += 1
+        else:
+            pd.testing.assert_frame_equal(got, want)  # never a changed value
+            outcomes["harmless"] += 1
+    assert outcomes["detected"] > 0.5 * len(offsets), outcomes
+    f.write_bytes(bad)  # the last flip stays: the level is recomputed by the next run
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=lambda m: None)
+    _assert_same_store(reference, path)
+
+
+def test_reading_a_missing_store_raises(tmp_path):
+    for read in (S.read_points, S.read_levels, S.sweep_status):
+        with pytest.raises(S.StoreError, match="no sweep store"):
+            read(tmp_path / "nowhere")
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(S.StoreError, match="is a file"):
+        S.read_points(tmp_path / "file")
+
+
+def test_code_version_ignores_comments_and_mixing_is_refused(reference, tmp_path, monkeypatch):
+    assert S._code_digest("def f(x):\n    '''Doc.'''\n    return x + 1  # one more\n") == \
+        S._code_digest("def f(x):\n\n    return x+1\n")
+    assert S._code_digest("def f(x):\n    return x + 1\n") != S._code_digest("def f(x):\n    return x + 2\n")
+    mine = S.code_version(SETTINGS.mode)
+    assert mine.startswith(f"ldpend {L.__version__} code ") and "heyoka" in mine
+    assert S.Store.open(reference).codes() == [mine]
+    path = tmp_path / "store"
+    with S.Store.open(path, SETTINGS, write=True) as store:  # one task by this code
+        store.admit_code(mine)
+        store.write_chunk(LEVELS[0], 0, S.run_task(SETTINGS, LEVELS[0], 0))
+    monkeypatch.setattr(S, "code_version", lambda mode: "ldpend 9.9 code 000000000000")  # an upgrade
+    before = {p: p.stat().st_mtime_ns for p in path.rglob("*") if p.name != ".lock"}
+    with pytest.raises(S.StoreError, match="mix two code versions"):
+        S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=lambda m: None)
+    assert {p: p.stat().st_mtime_ns for p in path.rglob("*") if p.name != ".lock"} == before
+    S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=lambda m: None, mix_code=True)
+    assert S.Store.open(path).codes() == [mine, "ldpend 9.9 code 000000000000"]
+    meta = json.loads(pq.read_schema(S.Store.open(path).compact_path(LEVELS[0])).metadata[b"ldpend_code"])
+    assert meta == sorted([mine, "ldpend 9.9 code 000000000000"])  # the level says which codes made its rows
+    from ldpend.cli import main
+
+    out = subprocess.run([sys.executable, "-m", "ldpend.cli", "sweep", "--store", str(path), "--status"],
+                         capture_output=True, text=True, timeout=120).stdout
+    assert f"rows computed by: {mine}; ldpend 9.9" in out
+    assert main  # the CLI module imports
+
+
+def test_a_legacy_store_is_read_but_not_extended(reference, tmp_path):
+    import shutil
+
+    path = tmp_path / "old"
+    shutil.copytree(reference, path)
+    meta = json.loads((path / "manifest.json").read_text())
+    del meta["format"], meta["codes"]
+    (path / "manifest.json").write_text(json.dumps(meta))
+    assert len(S.read_points(path)) == 24
+    more = S.make_grid([1.0], [1.0], [6.0])
+    with pytest.raises(S.StoreError, match="older format"):
+        S.run_sweep(path, more, SETTINGS, executor="serial", progress=False, log=lambda m: None)
+
+
+class _LoopbackCluster:
+    """A real ``dask scheduler`` and ``dask worker`` processes on 127.0.0.1, killed at the end."""
+
+    def __init__(self, tmp_path, n_workers=2):
+        self.file = tmp_path / "scheduler.json"
+        self.n_workers = n_workers
+        self.procs = []
+        self.scheduler = self._start(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                      "--scheduler-file", str(self.file)])
+        deadline = time.time() + 60
+        while not self.file.exists() or not self.file.read_text().strip():
+            assert time.time() < deadline, "the scheduler did not start"
+            time.sleep(0.1)
+        self.address = json.loads(self.file.read_text())["address"]
+        self.workers = self.start_workers()
+
+    def _start(self, args):
+        dask = os.path.join(os.path.dirname(sys.executable), "dask")
+        proc = subprocess.Popen([dask, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                start_new_session=True)
+        self.procs.append(proc)
+        return proc
+
+    def start_workers(self):
+        return self._start(["worker", self.address, "--nworkers", str(self.n_workers), "--nthreads", "1",
+                            "--no-dashboard"])
+
+    @staticmethod
+    def kill(proc):
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.wait()
+
+    def close(self):
+        for proc in self.procs:
+            self.kill(proc)
+
+
+@pytest.fixture
+def loopback(tmp_path):
+    cluster = _LoopbackCluster(tmp_path)
+    yield cluster
+    cluster.close()
+
+
+def _cli_sweep(path, *extra):
+    return [sys.executable, "-m", "ldpend.cli", "sweep", "--store", str(path), "--alpha", "1", "--sigma", "1", "8",
+            "--energies", "5", "--tau", "60", "--n-points", "12", "--chunk-size", "2", "--profile", "test",
+            "--no-progress", *extra]
+
+
+def _start_and_wait_for_chunks(cmd, path, n=2, timeout=180):
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if path.exists() and len(list(path.rglob("chunk_*.parquet"))) >= n:
+            return proc
+        time.sleep(0.02)
+    raise AssertionError(f"the sweep did not reach {n} chunks: {proc.communicate()}")
+
+
+def test_loopback_cluster_driver_killed_then_resumed(reference, tmp_path, loopback):
+    path = tmp_path / "store"
+    cmd = _cli_sweep(path, "--scheduler", loopback.address)
+    proc = _start_and_wait_for_chunks(cmd, path)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    rc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert rc.returncode == 0, rc.stderr
+    _assert_same_store(reference, path)
+
+
+def test_loopback_cluster_losing_every_worker_ends_the_run(reference, tmp_path, loopback):
+    path = tmp_path / "store"
+    cmd = _cli_sweep(path, "--scheduler", loopback.address, "--worker-timeout", "3")
+    proc = _start_and_wait_for_chunks(cmd, path)
+    loopback.kill(loopback.workers)
+    t0 = time.time()
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and time.time() - t0 < 60
+    assert "no worker for 3 s" in err and "rerun the same command to resume" in err and "Traceback" not in err
+    loopback.workers = loopback.start_workers()
+    rc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert rc.returncode == 0, rc.stderr
+    _assert_same_store(reference, path)
+
+
+def test_loopback_cluster_losing_the_scheduler_ends_the_run(reference, tmp_path, loopback):
+    path = tmp_path / "store"
+    cmd = _cli_sweep(path, "--scheduler", loopback.address)
+    proc = _start_and_wait_for_chunks(cmd, path)
+    loopback.kill(loopback.scheduler)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1, err
+    assert "lost the Dask scheduler" in err and "Traceback" not in err
+    rc = subprocess.run(_cli_sweep(path, "--serial"), capture_output=True, text=True, timeout=300)  # resumes
+    assert rc.returncode == 0, rc.stderr
+    _assert_same_store(reference, path)
+
+
+def test_an_unreachable_scheduler_is_refused_before_the_store_is_made(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port where nothing listens
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    path = tmp_path / "store"
+    t0 = time.time()
+    rc = subprocess.run(_cli_sweep(path, "--scheduler", f"tcp://127.0.0.1:{port}", "--connect-timeout", "2"),
+                        capture_output=True, text=True, timeout=120)
+    assert rc.returncode == 2 and "--scheduler" in rc.stderr and "Traceback" not in rc.stderr
+    assert len(rc.stderr.strip().splitlines()) == 1
+    assert time.time() - t0 < 60 and not path.exists()
