@@ -182,6 +182,9 @@ def _parser():
     sw.add_argument("--mode", choices=["fast", "paper"], default="fast",
                     help="LD computation mode (fast: Taylor flow and cusp-aware quadrature; paper: the paper's DOP853)")
     sw.add_argument("--angles", choices=["wrapped", "raw"], default="wrapped", help="error scale of the angles")
+    sw.add_argument("--sali-t-final", type=_float("sali-t-final"), default=None,
+                    help="also classify every point by SALI to this time (ldpend.sali; columns SALI, chaotic_SALI "
+                         "and the level's fraction_SALI), the classical reference for the LD indicators")
     sw.add_argument("--scheduler", default=None, help="address of a running Dask scheduler (tcp://host:port)")
     sw.add_argument("--connect-timeout", type=_float("connect-timeout"), default=10.0,
                     help="seconds to wait for --scheduler to answer, before the store is touched")
@@ -526,7 +529,7 @@ def _cmd_sweep(args):
     settings = S.SweepSettings.from_profile(
         args.profile, tau=args.tau, rtol=args.rtol, atol=args.rtol if args.atol is None else args.atol,
         spacing=args.spacing, p=args.p, angles=args.angles, mode=args.mode, n_points=args.n_points, chunk_size=args.chunk_size,
-        seed=args.seed)
+        seed=args.seed, sali_t_final=args.sali_t_final)
     levels = S.make_grid(alphas, sigmas, args.energies, n_below=args.n_below, n_above=args.n_above)
     if args.scheduler is not None:  # a lost scheduler is reported in one line below, not by Dask's reconnect log
         import logging

@@ -85,7 +85,7 @@ from .threshold import classify
 __all__ = [
     "Level", "SweepSettings", "paper_energies", "paper_grid", "make_grid", "task_seed", "task_points",
     "run_task", "Store", "run_sweep", "sweep_status", "read_complete_levels", "study_cost", "read_points", "read_levels", "compare_stores",
-    "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET", "code_version", "StoreError", "ClusterError",
+    "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET", "SALI_COLUMNS", "code_version", "StoreError", "ClusterError",
 ]
 
 PAPER_ALPHAS = tuple(2.0**i for i in range(-4, 5))
@@ -95,6 +95,7 @@ _SEED_VERSION = 1  # a word of every task seed: changing it changes every point
 _FORMAT = 2  # stores of format 2 carry a content hash in every file and the code that wrote them
 POINT_COLUMNS = ["alpha", "sigma", "energy", "chunk", "index", "theta1", "p1", "LD", "D", "R", "C", "S",
                  "n_dirs", "energy_drift", "status", "nfev"]
+SALI_COLUMNS = ["SALI", "chaotic_SALI", "SALI_status", "SALI_nfev"]  # with SweepSettings.sali_t_final
 
 
 @dataclass(frozen=True, order=True)
@@ -134,6 +135,7 @@ class SweepSettings:
     chunk_size: int = 50
     seed: int = 0
     profile: str = "book"
+    sali_t_final: float | None = None
 
     def __post_init__(self):
         _validate.positive_scalar("tau", self.tau)
@@ -151,6 +153,8 @@ class SweepSettings:
         _validate.positive_int("chunk_size", self.chunk_size)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if self.sali_t_final is not None:
+            _validate.positive_scalar("sali_t_final", self.sali_t_final)
 
     @classmethod
     def from_profile(cls, profile=None, **overrides) -> "SweepSettings":
@@ -161,7 +165,10 @@ class SweepSettings:
         return cls(**base)
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        if d["sali_t_final"] is None:  # a sweep of the LD indicators alone: its settings name no SALI
+            del d["sali_t_final"]
+        return d
 
     @property
     def digest(self) -> str:
@@ -252,6 +259,14 @@ def run_task(settings: SweepSettings, level: Level, chunk: int) -> pd.DataFrame:
     df.insert(0, "sigma", level.sigma)
     df.insert(0, "alpha", level.alpha)
     df = df[POINT_COLUMNS].reset_index(drop=True)
+    if settings.sali_t_final is not None:  # the classical reference for the same points
+        from .sali import sali
+
+        ref = sali(pend, level.energy, pts[:, 0], pts[:, 1], t_final=settings.sali_t_final)
+        df["SALI"] = ref["SALI"].to_numpy()
+        df["chaotic_SALI"] = ref["chaotic"].array
+        df["SALI_status"] = ref["status"].to_numpy()
+        df["SALI_nfev"] = ref["nfev"].to_numpy()
     df.attrs = {"seconds": time.perf_counter() - t0}
     return df
 
@@ -292,13 +307,14 @@ def _code_digest(source: str) -> str:
 
 
 @cache
-def code_version(mode: str = "fast") -> str:
+def code_version(mode: str = "fast", sali: bool = False) -> str:
     """The code that computes a sweep's rows in ``mode``: ldpend's version, a source hash, heyoka's version.
 
     The hash covers the modules that compute a task's rows (model, sampling, integrators, LD,
     indicators) and the task functions of this module, as syntax trees: editing a comment or a
     docstring keeps it, any change of code changes it.  The fast mode adds heyoka's version
-    (its Taylor integrator computes the flow).  A store records the versions that wrote it and
+    (its Taylor integrator computes the flow); ``sali=True`` (a sweep with SALI labels) adds the
+    SALI module.  A store records the versions that wrote it and
     refuses to mix in rows of another one unless asked (:func:`run_sweep`, ``mix_code``).
     """
     import importlib
@@ -306,7 +322,7 @@ def code_version(mode: str = "fast") -> str:
     from . import __version__
 
     h = hashlib.sha256()
-    for name in _ROW_MODULES:
+    for name in _ROW_MODULES + (("sali",) if sali else ()):
         h.update(_code_digest(inspect.getsource(importlib.import_module(f"ldpend.{name}"))).encode())
     for fn in (task_seed, task_points, run_task):
         h.update(_code_digest(inspect.getsource(fn)).encode())
@@ -699,7 +715,7 @@ class Store:
                     code: str | None = None):
         self._write(df, self.chunk_path(level, chunk), self._stamp(level, chunk),
                     {"ldpend_provenance": _provenance(), "ldpend_seconds": seconds,
-                     "ldpend_code": [code or code_version(self.settings.mode)]})
+                     "ldpend_code": [code or code_version(self.settings.mode, self.settings.sali_t_final is not None)]})
 
     @staticmethod
     def _file_code(path: Path):
@@ -729,6 +745,11 @@ class Store:
         row = {"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "n_points": len(table),
                "n_failed": int((table["status"] != 0).sum()), "nfev": int(table["nfev"].sum()),
                "seconds": seconds}
+        if "chaotic_SALI" in table.columns:
+            ok = table["SALI_status"].to_numpy() == 0
+            row["n_SALI"] = int(ok.sum())
+            row["fraction_SALI"] = float(np.mean(table["chaotic_SALI"].to_numpy(dtype=bool, na_value=False)[ok])) \
+                if ok.any() else math.nan
         for name in INDICATORS:
             th = res.thresholds[name]
             row[f"fraction_{name}"] = res.fractions[name]
@@ -917,7 +938,7 @@ def _run(store, levels, settings, executor, client, scheduler, n_workers, connec
          progress, say, mix_code, tqdm):
     done_before = {lv: store.done_chunks(lv) for lv in levels}
     todo = [(lv, c) for lv in levels for c in range(settings.n_chunks) if c not in done_before[lv]]
-    code = code_version(settings.mode)
+    code = code_version(settings.mode, settings.sali_t_final is not None)
     if todo:
         store.admit_code(code, mix_code)
     store.record_grid(levels)

@@ -654,3 +654,24 @@ def test_an_unreachable_scheduler_is_refused_before_the_store_is_made(tmp_path):
     assert rc.returncode == 2 and "--scheduler" in rc.stderr and "Traceback" not in rc.stderr
     assert len(rc.stderr.strip().splitlines()) == 1
     assert time.time() - t0 < 60 and not path.exists()
+
+
+def test_a_sweep_with_sali_labels(reference, tmp_path):
+    """sali_t_final adds SALI's verdict per point and its fraction per level; without it the settings are unchanged."""
+    assert "sali_t_final" not in SETTINGS.as_dict()
+    assert S.Store.open(reference).manifest["digest"] == SETTINGS.digest
+    with pytest.raises(ValueError, match="sali_t_final must be > 0"):
+        S.SweepSettings(sali_t_final=-1.0)
+    settings = S.SweepSettings(tau=60.0, n_points=4, chunk_size=2, profile="test", sali_t_final=300.0)
+    assert settings.digest != S.SweepSettings(tau=60.0, n_points=4, chunk_size=2, profile="test").digest
+    path = tmp_path / "sali"
+    levels = S.run_sweep(path, LEVELS, settings, executor="serial", progress=False, log=lambda m: None)
+    pts = S.read_points(path)
+    assert set(S.SALI_COLUMNS) <= set(pts.columns) and (pts.SALI_status == 0).all()
+    ref = L.sali(L.DoublePendulum(1.0, 8.0), 5.0, pts.theta1[pts.sigma == 8.0], pts.p1[pts.sigma == 8.0],
+                 t_final=300.0)
+    np.testing.assert_array_equal(pts.SALI[pts.sigma == 8.0].to_numpy(), ref.SALI.to_numpy())
+    for _, row in levels.iterrows():
+        lv = pts[pts.sigma == row.sigma]
+        assert row.n_SALI == 4 and row.fraction_SALI == lv.chaotic_SALI.astype(bool).mean()
+    assert S.Store.open(path).codes() == [S.code_version("fast", True)] != [S.code_version("fast")]
