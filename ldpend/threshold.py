@@ -58,8 +58,12 @@ import pandas as pd
 from . import _validate
 from .indicators import INDICATORS
 
-__all__ = ["ThresholdResult", "histogram_threshold", "classify", "Classification", "chaotic_fraction",
+__all__ = ["SINGLE_PEAK_RULES", "ThresholdResult", "histogram_threshold", "classify", "Classification", "chaotic_fraction",
            "single_peak_levels", "pair_single_peak_rule", "bootstrap_classification", "bootstrap_levels"]
+
+
+#: How a lone histogram peak is judged (:func:`histogram_threshold`).
+SINGLE_PEAK_RULES = ("whole", "split")
 
 
 @dataclass
@@ -80,7 +84,8 @@ class ThresholdResult:
     peaks : tuple of int
         Bin indices of the peak(s) used.
     single_peak : str or None
-        ``"regular"`` or ``"chaotic"`` for modality 1, else None.
+        For modality 1: ``"regular"`` or ``"chaotic"`` (the whole ensemble, rule ``"whole"``),
+        or ``"split"`` (each point by the level); else None.
     n_used, n_invalid : int
         Values in the histogram; NaN values (unclassified).
     """
@@ -119,7 +124,8 @@ def _rice_bins(n: int) -> int:
     return int(min(100, max(10, math.ceil(2.0 * n ** (1.0 / 3.0)))))
 
 
-def histogram_threshold(values, *, bins=None, single_peak_level=None, min_prominence=0.05) -> ThresholdResult:
+def histogram_threshold(values, *, bins=None, single_peak_level=None, min_prominence=0.05,
+                        single_peak="whole") -> ThresholdResult:
     """The paper's adaptive threshold on the histogram of log10(values) (rules in the module docstring).
 
     Parameters
@@ -129,9 +135,14 @@ def histogram_threshold(values, *, bins=None, single_peak_level=None, min_promin
     bins : int, optional
         Number of histogram bins (default: Rice rule clipped to [10, 100]).
     single_peak_level : float, optional
-        log10 level above which a lone peak means "all chaotic" (default: a lone peak is regular).
+        log10 level that judges a lone peak (default: a lone peak is regular).
     min_prominence : float
         Minimum prominence of a peak, as a fraction of the highest smoothed count (0 < f < 1).
+    single_peak : {"whole", "split"}
+        How a lone peak is judged against ``single_peak_level``: ``"whole"`` (the paper's
+        reading) calls every point chaotic if the peak's centre lies above the level, else
+        regular; ``"split"`` makes the level the threshold, so each point is judged by its own
+        value and a peak that straddles the level is split.
 
     Returns
     -------
@@ -144,6 +155,8 @@ def histogram_threshold(values, *, bins=None, single_peak_level=None, min_promin
         bins = _validate.positive_int("bins", bins)
     if single_peak_level is not None:
         single_peak_level = _validate.finite_scalar("single_peak_level", single_peak_level)
+    if single_peak not in SINGLE_PEAK_RULES:
+        raise ValueError(f"single_peak must be one of {SINGLE_PEAK_RULES}, got {single_peak!r}")
     min_prominence = _validate.positive_scalar("min_prominence", min_prominence)
     if min_prominence >= 1.0:
         raise ValueError(f"min_prominence must be < 1, got {min_prominence!r}")
@@ -170,6 +183,9 @@ def histogram_threshold(values, *, bins=None, single_peak_level=None, min_promin
         lt = float(centers[k])
         return ThresholdResult(10.0**lt, lt, 2, counts, edges, (left, right), None, int(finite.size), n_invalid)
     peak = peaks[0]
+    if single_peak == "split" and single_peak_level is not None:
+        lt = float(single_peak_level)
+        return ThresholdResult(10.0**lt, lt, 1, counts, edges, (peak,), "split", int(finite.size), n_invalid)
     chaotic = single_peak_level is not None and centers[peak] > single_peak_level
     lt = -math.inf if chaotic else math.inf
     return ThresholdResult(10.0**lt, lt, 1, counts, edges, (peak,), "chaotic" if chaotic else "regular",
@@ -244,12 +260,14 @@ def chaotic_fraction(flags) -> float:
     return float(arr[known].sum()) / n if n else math.nan
 
 
-def classify(table, indicators=INDICATORS, *, spacing=None, delta=1e-2, bins=None, min_prominence=0.05):
+def classify(table, indicators=INDICATORS, *, spacing=None, delta=1e-2, bins=None, min_prominence=0.05,
+             single_peak="whole"):
     """Classify each point of a :func:`~ldpend.chaos_indicators` table by each indicator.
 
     Each indicator gets its own :func:`histogram_threshold` from the ensemble itself, with
-    the single-peak level of :func:`single_peak_levels`.  Rows with a failed integration
-    (``status != 0``) are left unclassified (NA).
+    the single-peak level of :func:`single_peak_levels` (``delta``) judged by the rule
+    ``single_peak`` (``"whole"`` or ``"split"``, :func:`histogram_threshold`).  Rows with a failed
+    integration (``status != 0``) are left unclassified (NA).
 
     Returns
     -------
@@ -271,7 +289,7 @@ def classify(table, indicators=INDICATORS, *, spacing=None, delta=1e-2, bins=Non
         vals[failed] = np.nan
         lvl = levels[name]
         th = histogram_threshold(vals, bins=bins, min_prominence=min_prominence,
-                                 single_peak_level=None if math.isnan(lvl) else lvl)
+                                 single_peak_level=None if math.isnan(lvl) else lvl, single_peak=single_peak)
         flags = th.classify(vals)
         out[f"chaotic_{name}"] = flags
         thresholds[name] = th

@@ -12,7 +12,7 @@ import pandas as pd
 
 from .indicators import INDICATORS
 
-__all__ = ["confusion", "agreement_table", "compare_with_sali", "sensitivity", "single_peak_check"]
+__all__ = ["confusion", "agreement_table", "compare_with_sali", "sensitivity", "single_peak_check", "single_peak_rules"]
 
 
 def _flags(values, name):
@@ -192,4 +192,48 @@ def single_peak_check(points, levels, energies, alpha, sigma, *, n=None, t_final
                          "fraction_pair_rule": float(row[f"pair_fraction_{name}"]),
                          "SALI_fraction": f_sali, "SALI_points": m,
                          "SALI_std_error": float(np.sqrt(f_sali * (1 - f_sali) / m))})
+    return pd.DataFrame(rows)
+
+
+def single_peak_rules(points, rules, *, spacing, indicators=INDICATORS):
+    """Each single-peak rule's chaotic fractions against SALI's, level by level of a SALI-labelled sweep.
+
+    ``points`` are the rows of a sweep run with SALI labels (:func:`ldpend.sweep.read_points` of a
+    store with ``sali_t_final``: columns ``chaotic_SALI``, ``SALI_status``).  Each level's points
+    are classified by :func:`ldpend.classify` once per rule (``rules``: name -> keyword arguments
+    of ``classify``, such as ``single_peak`` and ``delta``), as a single ensemble would be by
+    ``ldpend indicators`` and a sweep's level summary (both classify one level alone).
+
+    Returns
+    -------
+    DataFrame
+        One row per (level, rule, indicator): ``alpha, sigma, energy, rule, indicator``,
+        ``modality`` (of that indicator's histogram under the rule), ``fraction``,
+        ``SALI_fraction``, ``abs_diff`` and ``agreement`` (share of points whose class matches
+        SALI's), over the points that both classify.
+    """
+    for col in ("chaotic_SALI", "SALI_status"):
+        if col not in points.columns:
+            raise ValueError(f"points has no column {col!r}: read a sweep run with SALI labels (sali_t_final)")
+    if not rules:
+        raise ValueError("rules is empty: give at least one name -> classify keyword arguments")
+    from .threshold import classify
+
+    key = ["alpha", "sigma", "energy"]
+    rows = []
+    for lv, part in points.groupby(key, sort=True):
+        part = part.reset_index(drop=True)
+        ref = part["chaotic_SALI"].astype("boolean").where(part["SALI_status"] == 0)
+        for name, kw in rules.items():
+            res = classify(part, indicators, spacing=spacing, **kw)
+            table = agreement_table(res.table, ref, indicators)
+            for x in indicators:
+                t = table.loc[x]
+                rows.append({**dict(zip(key, lv)), "rule": name, "indicator": x,
+                             "modality": res.thresholds[x].modality, "n": int(t["n"]),
+                             "fraction": float(t["chaotic_fraction"]), "SALI_fraction": float(t["reference_fraction"]),
+                             "abs_diff": abs(float(t["chaotic_fraction"]) - float(t["reference_fraction"])),
+                             "agreement": float(t["agreement"])})
+    if not rows:
+        raise ValueError("points holds no level")
     return pd.DataFrame(rows)

@@ -226,3 +226,26 @@ def test_bootstrap_levels_and_bad_input():
         bootstrap_levels(pts, spacing=-1)
     with pytest.raises(ValueError, match="no level"):
         bootstrap_levels(pts.iloc[:0], spacing=1e-4)
+
+
+def test_split_single_peak_makes_the_level_the_threshold():
+    """A lone peak straddling the level: "split" judges each point by it, "whole" by the peak's centre."""
+    rng = np.random.default_rng(4)
+    values = 10 ** rng.normal(-2.4, 0.3, 3000)
+    above = float(np.mean(np.log10(values) > -3.0))
+    whole = L.histogram_threshold(values, single_peak_level=-2.0)
+    split = L.histogram_threshold(values, single_peak_level=-3.0, single_peak="split")
+    assert whole.modality == split.modality == 1
+    assert whole.single_peak == "regular" and L.chaotic_fraction(whole.classify(values)) == 0.0
+    assert split.single_peak == "split" and split.log10_threshold == -3.0
+    assert L.chaotic_fraction(split.classify(values)) == above and 0.9 < above < 1.0
+    # far from the level, both rules give the whole ensemble
+    assert L.chaotic_fraction(L.histogram_threshold(values, single_peak_level=-6.0, single_peak="split")
+                              .classify(values)) == 1.0
+    # two peaks: the rule for one peak does not matter
+    two = np.concatenate([10 ** rng.normal(-6, 0.3, 1000), values])
+    a = L.histogram_threshold(two, single_peak_level=-3.0, single_peak="split")
+    b = L.histogram_threshold(two, single_peak_level=-3.0)
+    assert a.modality == b.modality == 2 and a.log10_threshold == b.log10_threshold
+    with pytest.raises(ValueError, match="single_peak must be one of"):
+        L.histogram_threshold(values, single_peak="half")

@@ -83,3 +83,24 @@ def test_single_peak_check_against_sali():
         validation.single_peak_check(points, levels, [5.5], 1.0, 1.0)
     with pytest.raises(ValueError, match="no stored levels"):
         validation.single_peak_check(points, levels, [energy], 2.0, 1.0)
+
+
+def test_single_peak_rules_against_sali_labels():
+    """A level 98 % chaotic by SALI whose D histogram has one peak (the few regular points make no
+    second one): the whole-level reading at delta = 1e-2 calls it regular, the split at 1e-3 finds 0.98."""
+    rng = np.random.default_rng(5)
+    n, n_reg = 200, 4
+    chaotic = np.r_[np.ones(n - n_reg, bool), np.zeros(n_reg, bool)]
+    d = np.where(chaotic, 10 ** rng.normal(-2.3, 0.2, n), 10 ** rng.normal(-5.3, 0.8, n))
+    pts = pd.DataFrame({"alpha": 1.0, "sigma": 4.0, "energy": 0.925, "LD": 50.0, "D": d, "R": d, "C": d * 50 / 1e-4,
+                        "S": d * 50 / 1e-8, "status": 0, "chaotic_SALI": pd.array(chaotic, dtype="boolean"),
+                        "SALI_status": 0})
+    rules = {"whole": {"single_peak": "whole", "delta": 1e-2}, "split": {"single_peak": "split", "delta": 1e-3}}
+    out = validation.single_peak_rules(pts, rules, spacing=1e-4).set_index(["rule", "indicator"])
+    assert (out.modality == 1).all() and (out.SALI_fraction == (n - n_reg) / n).all()
+    assert (out.loc["whole", "fraction"] == 0.0).all()
+    assert (out.loc["split", "fraction"] == (n - n_reg) / n).all() and (out.loc["split", "agreement"] == 1.0).all()
+    with pytest.raises(ValueError, match="SALI labels"):
+        validation.single_peak_rules(pts.drop(columns="chaotic_SALI"), rules, spacing=1e-4)
+    with pytest.raises(ValueError, match="rules is empty"):
+        validation.single_peak_rules(pts, {}, spacing=1e-4)
