@@ -96,7 +96,7 @@ def _parser():
                      help="relative tolerance of DOP853 (paper mode); in the fast mode min(rtol, atol) is "
                           "the target for the LD's relative error")
     ind.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
-    ind.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance σ_i")
+    ind.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance σ_i, at most 1e-2 (neighbours near the point)")
     ind.add_argument("--p", type=_float("p"), default=0.5, help="exponent of the LD p-norm, 0 < p <= 1")
     ind.add_argument("--mode", choices=["fast", "paper"], default="fast",
                      help="LD computation: fast (Taylor integration of the flow, cusp-aware quadrature; "
@@ -152,7 +152,8 @@ def _parser():
                     "level, each indicator's histogram threshold, modality and chaotic fraction. Tasks (a chunk "
                     "of points of one level) run on Dask: a local cluster with one worker per core, or the "
                     "cluster at --scheduler. Every finished task is written atomically to the store; rerunning "
-                    "the same command computes only what is missing. Energies default to the paper's 170 levels "
+                    "the same command computes only what is missing. One sweep writes a store at a time (a "
+                    "second is refused, naming the first); files that fail their checks are recomputed. Energies default to the paper's 170 levels "
                     "per pair (40 in [H1, H4), 130 above H4; see ldpend.sweep).",
         epilog="Examples:\n  ldpend sweep --store data/demo --alpha 1 --sigma 1 8 --profile test\n"
                "  ldpend sweep --store data/full --preset paper --profile full --scheduler tcp://head:8786\n"
@@ -177,7 +178,7 @@ def _parser():
     sw.add_argument("--rtol", type=_float("rtol"), default=1e-8,
                     help="relative tolerance (of DOP853; in the fast mode, with atol, the LD's error target)")
     sw.add_argument("--atol", type=_float("atol"), default=None, help="absolute tolerance (default: = rtol)")
-    sw.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance")
+    sw.add_argument("--spacing", type=_float("spacing"), default=1e-4, help="neighbour distance σ_i, at most 1e-2")
     sw.add_argument("--p", type=_float("p"), default=0.5, help="LD exponent")
     sw.add_argument("--mode", choices=["fast", "paper"], default="fast",
                     help="LD computation mode (fast: Taylor flow and cusp-aware quadrature; paper: the paper's DOP853)")
