@@ -24,7 +24,8 @@ from scipy.optimize import curve_fit
 from . import _validate
 from .model import DoublePendulum
 
-__all__ = ["Fit", "r_squared", "fit_exponential", "fit_linear", "growth_window", "decay_window", "fit_table"]
+__all__ = ["Fit", "r_squared", "fit_exponential", "fit_linear", "growth_window", "decay_window", "fit_table",
+           "fraction_interval", "BinomialGrowth", "fit_binomial_growth"]
 
 
 @dataclass(frozen=True)
@@ -173,3 +174,99 @@ def fit_table(levels, alpha=1.0, indicator="S", regimes=("growth", "decay"), min
             rows.append({"sigma": float(sigma), "regime": regime, "levels": len(win), "A": e.A, "B": e.B,
                          "B_se": e.B_se, "R2_exp": e.r2, "M": lin.A, "N": lin.B, "R2_lin": lin.r2})
     return pd.DataFrame(rows)
+
+
+def fraction_interval(k, n, confidence=0.95):
+    """Exact (Clopper–Pearson) interval of a chaotic fraction: ``k`` chaotic of ``n`` classified points.
+
+    Returns ``(low, high)`` arrays (SciPy's ``binomtest(...).proportion_ci(method="exact")``); with
+    ``k = 0`` the upper end is :math:`1 - (\\tfrac{1 - c}{2})^{1/n}` (about 3.7/n at 95 %).
+    """
+    from scipy.stats import binomtest
+
+    k = np.atleast_1d(np.asarray(k))
+    n = np.atleast_1d(np.asarray(n))
+    if k.shape != n.shape or np.any(n < 1) or np.any(k < 0) or np.any(k > n) or \
+            np.any(k != np.round(k)) or np.any(n != np.round(n)):
+        raise ValueError("k and n must be integer arrays of one shape with 0 <= k <= n and n >= 1")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+    ci = [binomtest(int(a), int(b)).proportion_ci(confidence_level=confidence, method="exact") for a, b in zip(k, n)]
+    return np.array([c.low for c in ci]), np.array([c.high for c in ci])
+
+
+@dataclass(frozen=True)
+class BinomialGrowth:
+    """Maximum-likelihood fit of :math:`P(\\text{chaotic}) = A e^{B x}` to counts (:func:`fit_binomial_growth`).
+
+    ``A``, ``B`` and ``B_se`` (from the observed information); ``B_low``, ``B_high`` its 95 %
+    Wald interval; ``n_levels``, ``n_points``, ``n_chaotic``; ``reason`` says why there is no fit
+    (NaN parameters) when the counts cannot determine one.
+    """
+
+    A: float
+    B: float
+    B_se: float
+    B_low: float
+    B_high: float
+    n_levels: int
+    n_points: int
+    n_chaotic: int
+    reason: str = ""
+
+    def __call__(self, x):
+        return self.A * np.exp(self.B * np.asarray(x, dtype=float))
+
+
+def fit_binomial_growth(x, k, n) -> BinomialGrowth:
+    r"""Fit the growth of the chaotic fraction with energy to the counts themselves (paper, Figure 7A).
+
+    Each level ``i`` at energy :math:`x_i` has :math:`k_i` chaotic of :math:`n_i` classified
+    points, a binomial draw with probability :math:`p_i = A e^{B x_i}` (a log-link binomial
+    model); :math:`A, B` maximise
+    :math:`\sum_i k_i \log p_i + (n_i - k_i) \log(1 - p_i)`.  Unlike a least-squares fit of the
+    fractions, this weighs each level by its sample size and gives a standard error of
+    :math:`B` from the observed information
+    :math:`\sum_i w_i\,(1, x_i)^T (1, x_i)`, :math:`w_i = (n_i - k_i)\,p_i / (1 - p_i)^2`.
+
+    With fewer than two levels holding chaotic points the rate is not determined (every level
+    empty: the counts only bound each fraction, :func:`fraction_interval`); the result then has
+    NaN parameters and a ``reason``.
+    """
+    from scipy.optimize import minimize
+
+    x = np.asarray(_validate.finite_array("x", x), dtype=float).ravel()
+    k = np.asarray(k, dtype=float).ravel()
+    n = np.asarray(n, dtype=float).ravel()
+    if not (x.shape == k.shape == n.shape) or x.size < 2:
+        raise ValueError("x, k and n must have one length >= 2")
+    fraction_interval(k, n)  # validates the counts
+    base = dict(n_levels=int(x.size), n_points=int(n.sum()), n_chaotic=int(k.sum()))
+    nan = float("nan")
+    if int((k > 0).sum()) < 2:
+        return BinomialGrowth(nan, nan, nan, nan, nan, **base,
+                              reason=f"{int((k > 0).sum())} of {x.size} levels hold a chaotic point: the rate is not "
+                                     "determined")
+    x0 = float(np.mean(x))
+    xs = x - x0
+
+    def nll(theta):
+        eta = theta[0] + theta[1] * xs
+        if np.any(eta >= 0):
+            return 1e300
+        return -float(np.sum(k * eta + (n - k) * np.log1p(-np.exp(eta))))
+
+    f = (k + 0.5) / (n + 1.0)
+    slope, icpt = np.polyfit(xs, np.log(f), 1)
+    res = minimize(nll, np.array([min(icpt, -1e-3), slope]), method="Nelder-Mead",
+                   options={"xatol": 1e-10, "fatol": 1e-10, "maxiter": 20000})
+    a, b = res.x
+    p = np.exp(a + b * xs)
+    w = (n - k) * p / (1 - p) ** 2
+    info = np.array([[np.sum(w), np.sum(w * xs)], [np.sum(w * xs), np.sum(w * xs**2)]])
+    try:
+        b_se = float(np.sqrt(np.linalg.inv(info)[1, 1]))
+    except np.linalg.LinAlgError:
+        b_se = nan
+    return BinomialGrowth(float(np.exp(a - b * x0)), float(b), b_se, float(b - 1.96 * b_se), float(b + 1.96 * b_se),
+                          **base)

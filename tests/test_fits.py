@@ -90,3 +90,42 @@ def test_rate_standard_error_covers_the_true_rate():
     cover = np.mean([abs(f.B - 0.03) < 2 * f.B_se for f in fits])
     assert 0.8 <= cover <= 0.99, cover
     assert np.isnan(fit_linear(x, c).B_se)
+
+
+def test_fraction_interval_is_exact():
+    from ldpend.fits import fraction_interval
+
+    lo, hi = fraction_interval([0, 5000, 10_000], [10_000, 10_000, 10_000])
+    assert lo[0] == 0.0 and hi[0] == pytest.approx(1 - 0.025 ** (1 / 10_000))
+    assert lo[1] < 0.5 < hi[1] and hi[1] - lo[1] == pytest.approx(2 * 1.96 * 0.005, rel=0.02)
+    assert hi[2] == 1.0
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        fraction_interval([3], [2])
+    with pytest.raises(ValueError, match="confidence"):
+        fraction_interval([1], [2], confidence=1.5)
+
+
+def test_binomial_growth_recovers_a_known_rate():
+    from ldpend.fits import fit_binomial_growth
+
+    rng = np.random.default_rng(7)
+    x = np.array([-9.975, -9.475, -8.975, -8.475])
+    n = np.full(4, 10_000)
+    A, B = 0.02 * np.exp(1.5 * 8.475), 1.5  # 2 % chaotic at the last level, 4.7x per unit of energy
+    hits = 0
+    for _ in range(20):
+        k = rng.binomial(n, A * np.exp(B * x))
+        fit = fit_binomial_growth(x, k, n)
+        assert fit.n_points == 40_000 and fit.n_chaotic == k.sum() and not fit.reason
+        hits += fit.B_low <= B <= fit.B_high
+    assert hits >= 17  # the 95 % interval covers the true rate in most draws
+    assert fit(x[-1]) == pytest.approx(0.02, rel=0.2)
+
+
+def test_binomial_growth_without_chaotic_points_is_undetermined():
+    from ldpend.fits import fit_binomial_growth
+
+    fit = fit_binomial_growth([1.0, 2.0, 3.0], [0, 0, 4], [100, 100, 100])
+    assert np.isnan(fit.B) and "1 of 3 levels" in fit.reason
+    with pytest.raises(ValueError, match="one length"):
+        fit_binomial_growth([1.0], [0], [10])
