@@ -464,3 +464,41 @@ def fraction_curves_by_sigma(levels, alpha=1.0, indicator="S"):
     ax1.legend(loc="upper right", fontsize=9, ncol=2)
     fig.tight_layout()
     return fig, pd.DataFrame(rows)
+
+
+def relative_differences_by_sali(points, spacing, deltas=(1e-2, 1e-3), indicators=INDICATORS):
+    """Histograms of each point's relative LD difference (:func:`ldpend.threshold.relative_differences`),
+    SALI-chaotic and SALI-regular points apart, with the critical values ``deltas`` of the single-peak rule.
+
+    ``points``: rows of a sweep with SALI labels (:func:`ldpend.sweep.read_points`; columns
+    ``chaotic_SALI``, ``SALI_status``); each level is scaled by its own median LD.  Returns the
+    figure and a table per indicator: the share of SALI-chaotic points below and of SALI-regular
+    points above each critical value.
+    """
+    from .threshold import relative_differences
+
+    plt = _plt()
+    key = ["alpha", "sigma", "energy"]
+    rel = pd.concat([relative_differences(part, spacing) for _, part in points.groupby(key, sort=True)])
+    rel = rel.loc[points.index]
+    ok = (points["SALI_status"] == 0).to_numpy() & (points["status"] == 0).to_numpy()
+    chaotic = points["chaotic_SALI"].astype("boolean").fillna(False).to_numpy(dtype=bool)
+    fig, axes = plt.subplots(1, len(indicators), figsize=(3.2 * len(indicators), 3.0), sharey=True)
+    rows = []
+    with np.errstate(divide="ignore"):
+        for ax, x in zip(np.atleast_1d(axes), indicators):
+            v = np.log10(rel[x].to_numpy(dtype=float))
+            fin = np.isfinite(v) & ok
+            bins = np.linspace(np.min(v[fin]), np.max(v[fin]), 41)
+            ax.hist(v[fin & chaotic], bins=bins, color="tab:red", alpha=0.6, label="chaotic (SALI)")
+            ax.hist(v[fin & ~chaotic], bins=bins, color="tab:blue", alpha=0.6, label="regular (SALI)")
+            for d, style in zip(deltas, ("--", ":", "-.")):
+                ax.axvline(np.log10(d), color="k", ls=style, lw=1, label=rf"$\delta = 10^{{{np.log10(d):.0f}}}$")
+                rows.append({"indicator": x, "delta": d,
+                             "chaotic_below": float(np.mean(v[ok & chaotic] <= np.log10(d))),
+                             "regular_above": float(np.mean(v[ok & ~chaotic] > np.log10(d)))})
+            ax.set_xlabel(rf"$\log_{{10}}\,\delta$ of ${x}$")
+    np.atleast_1d(axes)[0].set_ylabel("points")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig, pd.DataFrame(rows)

@@ -59,7 +59,7 @@ from . import _validate
 from .indicators import INDICATORS
 
 __all__ = ["SINGLE_PEAK_RULES", "ThresholdResult", "histogram_threshold", "classify", "Classification", "chaotic_fraction",
-           "single_peak_levels", "pair_single_peak_rule", "bootstrap_classification", "bootstrap_levels"]
+           "single_peak_levels", "relative_differences", "pair_single_peak_rule", "bootstrap_classification", "bootstrap_levels"]
 
 
 #: How a lone histogram peak is judged (:func:`histogram_threshold`).
@@ -232,6 +232,19 @@ def single_peak_levels(table, spacing=None, delta=1e-2) -> dict:
         "C": math.log10(delta * med / spacing) if ld.size else math.nan,
         "S": math.log10(delta * med / spacing**2) if ld.size else math.nan,
     }
+
+
+def relative_differences(table, spacing=None) -> pd.DataFrame:
+    r"""Each point's indicators in units of the single-peak scale: the relative LD difference δ they measure.
+
+    ``X / 10**level_X`` with ``level_X`` the :func:`single_peak_levels` of the table at
+    :math:`\delta = 1`: :math:`D` and :math:`R` themselves, :math:`C\sigma/\mathcal L` and
+    :math:`S\sigma^2/\mathcal L` with :math:`\mathcal L` the ensemble's median LD.  A single-peak
+    rule with critical value :math:`\delta` calls a point chaotic where this exceeds it.
+    """
+    levels = single_peak_levels(table, spacing, delta=1.0)
+    return pd.DataFrame({x: np.asarray(table[x], dtype=float) / 10.0 ** levels[x] for x in INDICATORS},
+                        index=table.index)
 
 
 @dataclass

@@ -87,3 +87,20 @@ def test_fraction_curves_by_sigma_refuses_a_missing_alpha():
 
     with pytest.raises(ValueError, match="alpha"):
         figures.fraction_curves_by_sigma(_levels(), alpha=8.0)
+
+
+def test_relative_differences_by_sali_counts_each_class_on_each_side():
+    rng = np.random.default_rng(8)
+    rows = []
+    for energy, ld in ((1.0, 10.0), (2.0, 40.0)):  # two levels, each scaled by its own median LD
+        for i in range(100):
+            chaotic = i < 70
+            d = 10 ** (rng.normal(-2.3, 0.2) if chaotic else rng.normal(-5.5, 0.5))
+            rows.append({"alpha": 1.0, "sigma": 1.0, "energy": energy, "LD": ld, "D": d, "R": d, "C": d * ld / 1e-4,
+                         "S": d * ld / 1e-8, "status": 0, "SALI_status": 0, "chaotic_SALI": chaotic})
+    pts = pd.DataFrame(rows)
+    fig, table = figures.relative_differences_by_sali(pts, 1e-4, deltas=(1e-2, 1e-3))
+    t = table.set_index(["indicator", "delta"])
+    for x in "DRCS":  # the same relative differences through each indicator's scale
+        assert t.loc[(x, 1e-3), "chaotic_below"] == 0.0 and t.loc[(x, 1e-3), "regular_above"] == 0.0
+        assert t.loc[(x, 1e-2), "chaotic_below"] == t.loc[("D", 1e-2), "chaotic_below"] > 0.9

@@ -249,3 +249,15 @@ def test_split_single_peak_makes_the_level_the_threshold():
     assert a.modality == b.modality == 2 and a.log10_threshold == b.log10_threshold
     with pytest.raises(ValueError, match="single_peak must be one of"):
         L.histogram_threshold(values, single_peak="half")
+
+
+def test_relative_differences_undo_each_indicators_scale():
+    from ldpend.threshold import relative_differences
+
+    table = pd.DataFrame({"LD": [10.0, 20.0, 30.0], "D": [1e-3, 2e-3, 3e-3], "R": [1e-4, 0.0, 1e-2],
+                          "C": [20.0, 40.0, 60.0], "S": [2e5, 4e5, 6e5]})
+    rel = relative_differences(table, spacing=1e-4)
+    np.testing.assert_allclose(rel.D, table.D)
+    np.testing.assert_allclose(rel.R, table.R)
+    np.testing.assert_allclose(rel.C, table.C * 1e-4 / 20.0)  # the median LD is 20
+    np.testing.assert_allclose(rel.S, table.S * 1e-8 / 20.0)
