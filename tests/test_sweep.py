@@ -508,7 +508,7 @@ def test_code_version_ignores_comments_and_mixing_is_refused(reference, tmp_path
     with S.Store.open(path, SETTINGS, write=True) as store:  # one task by this code
         store.admit_code(mine)
         store.write_chunk(LEVELS[0], 0, S.run_task(SETTINGS, LEVELS[0], 0))
-    monkeypatch.setattr(S, "code_version", lambda mode: "ldpend 9.9 code 000000000000")  # an upgrade
+    monkeypatch.setattr(S, "code_version", lambda mode, sali=False: "ldpend 9.9 code 000000000000")  # an upgrade
     before = {p: p.stat().st_mtime_ns for p in path.rglob("*") if p.name != ".lock"}
     with pytest.raises(S.StoreError, match="mix two code versions"):
         S.run_sweep(path, LEVELS, SETTINGS, executor="serial", progress=False, log=lambda m: None)
