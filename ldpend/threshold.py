@@ -31,7 +31,13 @@ is judged.  The rules implemented here, all parameters of :func:`histogram_thres
   chaotic.  Regular orbits have an LD that is smooth in the initial condition, so
   :math:`\delta \sim \sigma\,|\nabla\log\mathcal L|` stays well below that for
   :math:`\sigma = 10^{-4}`; chaotic orbits decorrelate within :math:`\tau = 700` and give
-  :math:`\delta` of order :math:`10^{-1}`.
+  larger :math:`\delta`.  The whole level is judged by the peak's centre: the paper's reading (``single_peak="whole"``,
+  the default).  With ``single_peak="split"`` the level becomes the threshold and each point is
+  judged by its own value, so a lone peak that straddles it is split.  Measured against SALI on
+  single-peaked levels (the book's *Adaptive threshold* chapter, ``data/single_peak_sali_n200``),
+  chaotic orbits after :math:`\tau = 700` mostly give :math:`\delta \approx 10^{-2.3}`, below
+  :math:`10^{-2}`, and the split reading at :math:`\delta = 10^{-3}` follows SALI's fractions far
+  more closely than the default (:func:`ldpend.validation.single_peak_rules`).
 * **No finite value**: modality 0, threshold NaN, every point unclassified (NA).
 
 How stable the rule's decision is for one ensemble (:func:`bootstrap_classification`, and
