@@ -537,7 +537,7 @@ def _cmd_sweep(args):
 
         import distributed  # noqa: F401  (configures its loggers on import; quieted after)
 
-        for name in ("distributed", "distributed.client"):
+        for name in ("distributed", "distributed.client", "asyncio"):  # asyncio: futures Dask abandons
             logging.getLogger(name).setLevel(logging.CRITICAL)
     summary = S.run_sweep(args.store, levels, settings, executor="serial" if args.serial else "dask",
                           scheduler=args.scheduler, n_workers=args.workers, progress=not args.no_progress,

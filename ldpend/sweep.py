@@ -838,28 +838,23 @@ def _gather(client, futures, on_result, *, scheduler, worker_timeout, poll=1.0):
     """
     from concurrent.futures import CancelledError
 
-    from distributed import wait
-
     where = f"the Dask scheduler at {scheduler}" if scheduler else "the local Dask cluster"
     resume = "every finished task is in the store: rerun the same command to resume"
     pending = set(futures)
     alone_since = None
     while pending:
+        progressed = False
         try:
-            finished, pending = wait(pending, timeout=poll, return_when="FIRST_COMPLETED")
             if client.status != "running":
                 raise CancelledError("the client is not connected")
-            progressed = False
-            for fut in finished:
+            for fut in [f for f in pending if f.done()]:  # polled: no wait left pending on Dask's loop
                 try:  # the result lives on a worker that may have died since: then it is recomputed
-                    result = fut.result(timeout=10 * poll)
+                    result = fut.result(timeout=poll)
                 except TimeoutError:
-                    pending.add(fut)
                     continue
+                pending.discard(fut)
                 on_result(futures.pop(fut), result)  # the future is dropped: its worker frees the result
                 progressed = True
-        except TimeoutError:
-            progressed = False
         except (CancelledError, OSError) as exc:  # the scheduler went away and took the tasks with it
             if isinstance(exc, CancelledError) or type(exc).__module__.startswith("distributed"):
                 raise ClusterError(f"lost {where}; {resume} once the scheduler is back") from None
@@ -878,6 +873,7 @@ def _gather(client, futures, on_result, *, scheduler, worker_timeout, poll=1.0):
         elif time.monotonic() - alone_since > worker_timeout:
             raise ClusterError(f"{where} has had no worker for {worker_timeout:g} s with {len(pending)} tasks "
                                f"left; {resume} once workers are back")
+        time.sleep(poll)
 
 
 def run_sweep(path, levels, settings: SweepSettings, *, executor="dask", scheduler=None, n_workers=None,
