@@ -25,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from . import _validate
+from .threshold import SINGLE_PEAK_DELTA, SINGLE_PEAK_RULES
 
 __all__ = ["main"]
 
@@ -103,6 +104,12 @@ def _parser():
                           "ldpend.fast) or paper (LD as a 5th equation under DOP853's error control)")
     ind.add_argument("--angles", choices=["wrapped", "raw"], default="wrapped",
                      help="error scale of the angles in paper mode (wrapped: |θ| capped at π; raw: as SciPy)")
+    ind.add_argument("--single-peak", choices=list(SINGLE_PEAK_RULES), default="whole",
+                     help="how a one-peaked histogram is judged: whole (the level is all chaotic or all regular "
+                          "by the peak's centre) or split (each point by its own value)")
+    ind.add_argument("--delta", type=_float("delta"), default=SINGLE_PEAK_DELTA,
+                     help="critical relative LD difference between neighbours of a one-peaked histogram "
+                          "(ldpend.threshold)")
     ind.add_argument("--chunk", type=int, default=None, help="points per batch written to the partial file")
     ind.add_argument("--out", type=Path, required=True, help="output CSV file")
     ind.add_argument("--force", action="store_true", help="replace --out if it exists")
@@ -157,10 +164,14 @@ def _parser():
                     "per pair (40 in [H1, H4), 130 above H4; see ldpend.sweep).",
         epilog="Examples:\n  ldpend sweep --store data/demo --alpha 1 --sigma 1 8 --profile test\n"
                "  ldpend sweep --store data/full --preset paper --profile full --scheduler tcp://head:8786\n"
-               "  ldpend sweep --store data/demo --status",
+               "  ldpend sweep --store data/demo --status\n"
+               "  ldpend sweep --store data/demo --reclassify",
     )
     sw.add_argument("--store", type=Path, required=True, help="the store directory")
     sw.add_argument("--status", action="store_true", help="report what is done and what remains, then exit")
+    sw.add_argument("--reclassify", action="store_true",
+                    help="rewrite every finished level's summary from its stored points with this ldpend's "
+                         "threshold rule (the points are not touched), then exit")
     sw.add_argument("--preset", choices=["paper"], default=None,
                     help="the paper's grid: α, σ in 2^-4..2^4 (81 pairs) with its energies")
     sw.add_argument("--alpha", type=_float("alpha"), nargs="+", default=None, help="length ratios α")
@@ -377,7 +388,7 @@ def _cmd_indicators(args):
                                           ["n_dirs", "status", "nfev"], compute, chunk, not args.no_progress,
                                           f"H0={energy:g}")
     table.attrs.update(settings)
-    res = L.classify(table, spacing=args.spacing)
+    res = L.classify(table, spacing=args.spacing, delta=args.delta, single_peak=args.single_peak)
     cols = ["theta1", "p1", "LD", "D", "R", "C", "S"] + [f"chaotic_{x}" for x in L.INDICATORS] + \
            ["n_dirs", "energy_drift", "status", "nfev"]
     _atomic_write_csv(res.table[cols], args.out)
@@ -517,6 +528,12 @@ def _cmd_sweep(args):
             done, total = int(status["chunks_done"].sum()), int(status["chunks"].sum())
             print(f"{done} of {total} tasks done, {int(status['levels_done'].sum())} of "
                   f"{int(status['levels'].sum())} levels summarised")
+        return 0
+    if args.reclassify:
+        with S.Store.open(args.store, None, create=False, write=True) as store:
+            n = store.reclassify(progress=not args.no_progress)
+        print(f"reclassified {n} levels of {args.store} (single peaks: {S.SINGLE_PEAK}, "
+              f"delta = {S.SINGLE_PEAK_DELTA:g})")
         return 0
     if args.preset == "paper":
         alphas = args.alpha or list(S.PAPER_ALPHAS)

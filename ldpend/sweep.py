@@ -80,11 +80,11 @@ from .config import get_profile
 from .indicators import INDICATORS, chaos_indicators
 from .model import DoublePendulum
 from .section import sample_section
-from .threshold import classify
+from .threshold import SINGLE_PEAK_DELTA, classify
 
 __all__ = [
     "Level", "SweepSettings", "paper_energies", "paper_grid", "make_grid", "task_seed", "task_points",
-    "run_task", "Store", "run_sweep", "sweep_status", "read_complete_levels", "study_cost", "read_points", "read_levels", "compare_stores",
+    "run_task", "Store", "run_sweep", "sweep_status", "read_complete_levels", "study_cost", "read_points", "read_levels", "reclassify", "compare_stores",
     "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET", "SALI_COLUMNS", "code_version", "StoreError", "ClusterError",
 ]
 
@@ -96,6 +96,7 @@ _FORMAT = 2  # stores of format 2 carry a content hash in every file and the cod
 POINT_COLUMNS = ["alpha", "sigma", "energy", "chunk", "index", "theta1", "p1", "LD", "D", "R", "C", "S",
                  "n_dirs", "energy_drift", "status", "nfev"]
 SALI_COLUMNS = ["SALI", "chaotic_SALI", "SALI_status", "SALI_nfev"]  # with SweepSettings.sali_t_final
+SINGLE_PEAK = "whole"  # the single-peak rule of every level summary (ldpend.threshold), with SINGLE_PEAK_DELTA
 
 
 @dataclass(frozen=True, order=True)
@@ -504,10 +505,10 @@ class Store:
     def __exit__(self, *exc):
         self.close()
 
-    def _require_writer(self):
+    def _require_writer(self, summaries: bool = False):
         if self._lock is None:
             raise StoreError(f"the store {str(self.path)!r} was opened for reading; open it with write=True")
-        if self.format < _FORMAT:
+        if self.format < _FORMAT and not summaries:
             raise StoreError(f"the store {str(self.path)!r} has an older format ({self.format}: no content "
                              "hashes, no code versions); it can be read, not extended: use a new store")
 
@@ -618,11 +619,12 @@ class Store:
         return json.dumps({"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "chunk": chunk,
                            "digest": self.settings.digest}, sort_keys=True).encode()
 
-    def _write(self, df: pd.DataFrame, path: Path, stamp: bytes, extra: dict | None = None):
+    def _write(self, df: pd.DataFrame, path: Path, stamp: bytes, extra: dict | None = None,
+               summaries: bool = False):
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        self._require_writer()
+        self._require_writer(summaries)
         table = pa.Table.from_pandas(df, preserve_index=False)
         meta = dict(table.schema.metadata or {})
         meta[b"ldpend_task"] = stamp
@@ -734,14 +736,23 @@ class Store:
         pair = self.read_pair(level)
         return pair is not None and bool(np.any(pair["energy"].to_numpy() == level.energy))
 
-    def summarize_level(self, level: Level, seconds: float = math.nan) -> pd.DataFrame:
-        """Classify a finished level with each indicator's own threshold and write its summary row."""
+    def level_points(self, level: Level) -> pd.DataFrame:
+        """All stored rows of a finished level (raises ``ValueError`` if a chunk is missing)."""
         parts = [self.read_chunk(level, c) for c in range(self.settings.n_chunks)]
         if any(p is None for p in parts):
             raise ValueError(f"level {level} is not finished")
-        table = pd.concat(parts, ignore_index=True)
+        return pd.concat(parts, ignore_index=True)
+
+    def summary_row(self, level: Level, table: pd.DataFrame, seconds: float = math.nan) -> dict:
+        """A finished level's summary: each indicator's threshold, modality and chaotic fraction.
+
+        Every indicator gets its own histogram threshold (:func:`ldpend.threshold.classify`, single
+        peaks by the ``whole`` rule at :data:`ldpend.threshold.SINGLE_PEAK_DELTA`); the row names
+        the rule in ``rule_single_peak`` and ``rule_delta``, so summaries of another rule are known.
+        """
+        table = table.copy()
         table.attrs["spacing"] = self.settings.spacing
-        res = classify(table, spacing=self.settings.spacing)
+        res = classify(table, spacing=self.settings.spacing, delta=SINGLE_PEAK_DELTA, single_peak=SINGLE_PEAK)
         row = {"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "n_points": len(table),
                "n_failed": int((table["status"] != 0).sum()), "nfev": int(table["nfev"].sum()),
                "seconds": seconds}
@@ -756,9 +767,60 @@ class Store:
             row[f"threshold_{name}"] = th.threshold
             row[f"log10_threshold_{name}"] = th.log10_threshold
             row[f"modality_{name}"] = th.modality
-        df = pd.DataFrame([row])
+        row["rule_single_peak"] = SINGLE_PEAK
+        row["rule_delta"] = SINGLE_PEAK_DELTA
+        return row
+
+    def summarize_level(self, level: Level, seconds: float = math.nan) -> pd.DataFrame:
+        """Classify a finished level (:meth:`summary_row`) and write its summary row."""
+        df = pd.DataFrame([self.summary_row(level, self.level_points(level), seconds)])
         self._write(df, self.level_path(level), self._stamp(level, None))
         return df
+
+    def reclassify(self, progress: bool = False) -> int:
+        """Rewrite the summaries of every finished level from its stored points with today's rule.
+
+        The points are not touched; each (alpha, sigma) gets one new file of summaries, written
+        atomically before the single-level files are removed, and each level keeps its recorded
+        ``seconds``.  Allowed on stores of the older format too (only summaries are written).
+        Returns the number of levels reclassified.
+        """
+        self._require_writer(summaries=True)
+        old = read_levels(self.path, check_rule=False)
+        seconds = {(r.alpha, r.sigma, r.energy): r.seconds for r in old.itertuples()} if len(old) else {}
+        pairs = {}
+        for lv in self.requested_levels():
+            pairs.setdefault((lv.alpha, lv.sigma), []).append(lv)
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=sum(map(len, pairs.values())), unit="level", desc="reclassify", disable=not progress,
+                   file=sys.stderr)
+        n = 0
+        for (alpha, sigma), levels in pairs.items():
+            rows = []
+            for lv in levels:
+                bar.update(1)
+                try:
+                    table = self.level_points(lv)
+                except ValueError:  # not finished: the sweep summarises it when it is
+                    continue
+                sec = seconds.get((lv.alpha, lv.sigma, lv.energy), math.nan)
+                rows.append(self.summary_row(lv, table, self.chunk_seconds(lv) if math.isnan(sec) else sec))
+            if not rows:
+                continue
+            first = levels[0]
+            self._write(pd.DataFrame(rows), self.pair_path(first), self._pair_stamp(alpha, sigma),
+                        summaries=True)
+            folder = self.path / "levels" / Path(first.name).parent
+            for f in sorted(folder.glob("energy_*.parquet")) if folder.exists() else []:
+                f.unlink()
+            try:
+                folder.rmdir()
+            except OSError:
+                pass
+            n += len(rows)
+        bar.close()
+        return n
 
     def chunk_seconds(self, level: Level) -> float:
         import pyarrow.parquet as pq
@@ -1047,19 +1109,31 @@ def _read_files(listing, read=None, attempts=5):
         return pd.concat(parts, ignore_index=True) if parts else None
 
 
-def read_levels(path) -> pd.DataFrame:
+def read_levels(path, *, check_rule: bool = True) -> pd.DataFrame:
     """The per-level summaries of a store: thresholds, modality and chaotic fraction per indicator.
 
     Reads the merged file of each (alpha, sigma) and any single-level files beside it (levels
     finished after the merge, or a crash during it); a level is never counted twice.  Files are
     checked as by :func:`read_points`.  Raises :class:`StoreError` if ``path`` is not a store.
+    With ``check_rule``, a ``UserWarning`` says when some summaries were classified by another
+    single-peak rule than today's (columns ``rule_single_peak``, ``rule_delta``; absent in
+    summaries older than the columns): ``ldpend sweep --store PATH --reclassify`` rewrites them.
     """
     order = ["alpha", "sigma", "energy"]
     df = Store.open(path, None, create=False).read_folder("levels")
     if df is None:
         return pd.DataFrame(columns=order)
     df = df.sort_values(order, kind="stable").reset_index(drop=True)
-    return df.drop_duplicates(order).reset_index(drop=True)
+    df = df.drop_duplicates(order).reset_index(drop=True)
+    if check_rule:
+        same = (df["rule_single_peak"].eq(SINGLE_PEAK) & df["rule_delta"].eq(SINGLE_PEAK_DELTA)) \
+            if {"rule_single_peak", "rule_delta"} <= set(df.columns) else pd.Series(False, index=df.index)
+        if not same.all():
+            warnings.warn(f"{int((~same).sum())} of the {len(df)} level summaries of {str(path)!r} were classified "
+                          f"by another single-peak rule than ldpend's ({SINGLE_PEAK}, delta = {SINGLE_PEAK_DELTA:g}); "
+                          f"'ldpend sweep --store {path} --reclassify' reclassifies them from the stored points",
+                          UserWarning, stacklevel=2)
+    return df
 
 
 def sweep_status(path) -> pd.DataFrame:

@@ -27,17 +27,17 @@ is judged.  The rules implemented here, all parameters of :func:`histogram_thres
   criterion, the mean relative LD difference between neighbours
   :math:`\delta` (:math:`\delta = D` for D and R, :math:`C\sigma/\mathcal L` for C,
   :math:`S\sigma^2/\mathcal L` for S, with :math:`\mathcal L` the ensemble's median LD):
-  a single peak at :math:`\delta > 10^{-2}` (neighbours' LDs differ by more than 1 %) is
-  chaotic.  Regular orbits have an LD that is smooth in the initial condition, so
-  :math:`\delta \sim \sigma\,|\nabla\log\mathcal L|` stays well below that for
-  :math:`\sigma = 10^{-4}`; chaotic orbits decorrelate within :math:`\tau = 700` and give
-  larger :math:`\delta`.  The whole level is judged by the peak's centre: the paper's reading (``single_peak="whole"``,
-  the default).  With ``single_peak="split"`` the level becomes the threshold and each point is
-  judged by its own value, so a lone peak that straddles it is split.  Measured against SALI on
-  single-peaked levels (the book's *Adaptive threshold* chapter, ``data/single_peak_sali_n200``),
-  chaotic orbits after :math:`\tau = 700` mostly give :math:`\delta \approx 10^{-2.3}`, below
-  :math:`10^{-2}`, and the split reading at :math:`\delta = 10^{-3}` follows SALI's fractions far
-  more closely than the default (:func:`ldpend.validation.single_peak_rules`).
+  a single peak at :math:`\delta > 10^{-3}` (``SINGLE_PEAK_DELTA``: neighbours' LDs differ by
+  more than 0.1 %) is chaotic.  Regular orbits have an LD that is smooth in the initial
+  condition, so :math:`\delta \sim \sigma\,|\nabla\log\mathcal L|` stays near
+  :math:`10^{-5}`–:math:`10^{-4}` for :math:`\sigma = 10^{-4}`; chaotic orbits decorrelate within
+  :math:`\tau = 700` and give :math:`\delta \approx 10^{-2.3}` (measured against SALI on
+  single-peaked levels: the book's *Adaptive threshold* chapter, ``data/single_peak_sali_n200``,
+  :func:`ldpend.validation.single_peak_rules`).  The critical value sits between the two, a decade
+  from each; at :math:`10^{-2}` most chaotic single peaks would be called regular.  The whole level
+  is judged by the peak's centre: the paper's reading (``single_peak="whole"``, the default).
+  With ``single_peak="split"`` the level becomes the threshold and each point is judged by its
+  own value, so a lone peak that straddles it is split.
 * **No finite value**: modality 0, threshold NaN, every point unclassified (NA).
 
 How stable the rule's decision is for one ensemble (:func:`bootstrap_classification`, and
@@ -64,12 +64,13 @@ import pandas as pd
 from . import _validate
 from .indicators import INDICATORS
 
-__all__ = ["SINGLE_PEAK_RULES", "ThresholdResult", "histogram_threshold", "classify", "Classification", "chaotic_fraction",
+__all__ = ["SINGLE_PEAK_RULES", "SINGLE_PEAK_DELTA", "ThresholdResult", "histogram_threshold", "classify", "Classification", "chaotic_fraction",
            "single_peak_levels", "relative_differences", "pair_single_peak_rule", "bootstrap_classification", "bootstrap_levels"]
 
 
 #: How a lone histogram peak is judged (:func:`histogram_threshold`).
 SINGLE_PEAK_RULES = ("whole", "split")
+SINGLE_PEAK_DELTA = 1e-3  # the critical relative LD difference of a lone peak (module docstring)
 
 
 @dataclass
@@ -220,12 +221,13 @@ def _peaks(counts, min_prominence):
     return out
 
 
-def single_peak_levels(table, spacing=None, delta=1e-2) -> dict:
+def single_peak_levels(table, spacing=None, delta=None) -> dict:
     r"""log10 levels per indicator that judge a lone histogram peak (module docstring).
 
-    ``delta`` is the critical mean relative LD difference between neighbours.
+    ``delta`` is the critical mean relative LD difference between neighbours (default
+    :data:`SINGLE_PEAK_DELTA`).
     """
-    delta = _validate.positive_scalar("delta", delta)
+    delta = _validate.positive_scalar("delta", SINGLE_PEAK_DELTA if delta is None else delta)
     if spacing is None:
         spacing = table.attrs.get("spacing")
     spacing = _validate.positive_scalar("spacing", spacing)
@@ -279,12 +281,13 @@ def chaotic_fraction(flags) -> float:
     return float(arr[known].sum()) / n if n else math.nan
 
 
-def classify(table, indicators=INDICATORS, *, spacing=None, delta=1e-2, bins=None, min_prominence=0.05,
+def classify(table, indicators=INDICATORS, *, spacing=None, delta=None, bins=None, min_prominence=0.05,
              single_peak="whole"):
     """Classify each point of a :func:`~ldpend.chaos_indicators` table by each indicator.
 
     Each indicator gets its own :func:`histogram_threshold` from the ensemble itself, with
-    the single-peak level of :func:`single_peak_levels` (``delta``) judged by the rule
+    the single-peak level of :func:`single_peak_levels` (``delta``, default
+    :data:`SINGLE_PEAK_DELTA`) judged by the rule
     ``single_peak`` (``"whole"`` or ``"split"``, :func:`histogram_threshold`).  Rows with a failed
     integration (``status != 0``) are left unclassified (NA).
 
@@ -320,9 +323,8 @@ def pair_single_peak_rule(points, levels, indicators=INDICATORS, min_two_peaked=
     r"""Re-decide the single-peaked levels of a sweep against the pair's own two-peak thresholds.
 
     The single-peak rule of :func:`histogram_threshold` decides a level whose histogram has one
-    peak by a fixed level (:func:`single_peak_levels`, :math:`\delta = 10^{-2}`).  At low energy
-    the chaotic orbits' relative LD differences after :math:`\tau = 700` can sit near that level,
-    and whole chaotic levels are then called regular.  This reading instead compares the lone
+    peak by a fixed level (:func:`single_peak_levels`, :math:`\delta` = ``SINGLE_PEAK_DELTA``).
+    This reading instead compares the lone
     peak's position, the median of :math:`\log_{10}` of the level's values, with the median
     :math:`\log_{10}` threshold of the same (alpha, sigma)'s two-peaked levels: the scale at
     which the adaptive rule itself separated regular from chaotic orbits where both were present.

@@ -675,3 +675,41 @@ def test_a_sweep_with_sali_labels(reference, tmp_path):
         lv = pts[pts.sigma == row.sigma]
         assert row.n_SALI == 4 and row.fraction_SALI == lv.chaotic_SALI.astype(bool).mean()
     assert S.Store.open(path).codes() == [S.code_version("fast", True)] != [S.code_version("fast")]
+
+
+def test_summaries_name_their_rule_and_are_reclassified_from_the_points(reference, tmp_path, capsys):
+    import shutil
+
+    from ldpend.cli import main
+
+    levels = S.read_levels(reference)
+    assert (levels["rule_single_peak"] == "whole").all() and (levels["rule_delta"] == 1e-3).all()
+    path = tmp_path / "store"
+    shutil.copytree(reference, path)
+    # summaries of another rule (here: written as by a critical value of 1e-2, without the rule columns)
+    with S.Store.open(path, None, write=True) as store:
+        for pair in {(lv.alpha, lv.sigma) for lv in LEVELS}:
+            first = next(lv for lv in LEVELS if (lv.alpha, lv.sigma) == pair)
+            old = store.read_pair(first).drop(columns=["rule_single_peak", "rule_delta"])
+            old["fraction_S"] = 0.5
+            store._write(old, store.pair_path(first), store._pair_stamp(*pair))
+    with pytest.warns(UserWarning, match=r"another single-peak rule.*--reclassify"):
+        stale = S.read_levels(path)
+    assert (stale["fraction_S"] == 0.5).all()
+    points_before = S.read_points(path)
+    assert main(["sweep", "--store", str(path), "--reclassify", "--no-progress"]) == 0
+    assert f"reclassified {len(LEVELS)} levels" in capsys.readouterr().out
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fresh = S.read_levels(path)
+    pd.testing.assert_frame_equal(fresh, levels)  # the sweep's own summaries, seconds included
+    pd.testing.assert_frame_equal(S.read_points(path), points_before)
+    # a legacy store's summaries can be reclassified too (its points are never written)
+    meta = json.loads((path / "manifest.json").read_text())
+    del meta["format"], meta["codes"]
+    (path / "manifest.json").write_text(json.dumps(meta))
+    with S.Store.open(path, None, write=True) as store:
+        assert store.reclassify() == len(LEVELS)
+    # a reader cannot reclassify
+    with pytest.raises(S.StoreError, match="opened for reading"):
+        S.Store.open(path, None).reclassify()

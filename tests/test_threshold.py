@@ -261,3 +261,22 @@ def test_relative_differences_undo_each_indicators_scale():
     np.testing.assert_allclose(rel.R, table.R)
     np.testing.assert_allclose(rel.C, table.C * 1e-4 / 20.0)  # the median LD is 20
     np.testing.assert_allclose(rel.S, table.S * 1e-8 / 20.0)
+
+
+def test_a_lone_peak_between_the_two_scales_is_chaotic_by_default():
+    """A single peak at delta ~ 10^-2.3 (chaotic orbits after tau = 700, measured against SALI) is
+    chaotic at the default critical value 1e-3 and regular at 1e-2; one at 10^-4.5 is regular."""
+    from ldpend.threshold import SINGLE_PEAK_DELTA
+
+    assert SINGLE_PEAK_DELTA == 1e-3
+    rng = np.random.default_rng(11)
+    n, spacing, ld = 400, 1e-4, 100.0
+    for log_delta, default, at_1e2 in ((-2.3, 1.0, 0.0), (-4.5, 0.0, 0.0)):
+        d = 10.0 ** rng.normal(log_delta, 0.15, n)
+        df = pd.DataFrame({"LD": np.full(n, ld), "D": d, "R": d, "C": d * ld / spacing,
+                           "S": d * ld / spacing**2, "status": np.zeros(n, int)})
+        res = L.classify(df, spacing=spacing)
+        assert all(res.thresholds[x].modality == 1 for x in L.INDICATORS)
+        assert all(res.fractions[x] == default for x in L.INDICATORS)
+        old = L.classify(df, spacing=spacing, delta=1e-2)
+        assert all(old.fractions[x] == at_1e2 for x in L.INDICATORS)
