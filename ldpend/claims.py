@@ -1,4 +1,11 @@
-r"""The paper's claims about where chaos is largest, checked on a table of maxima (paper, section 4, Figure 5).
+r"""The paper's quantitative claims, checked on stored sweeps (paper, sections 4 and 5).
+
+:func:`paper_claims` gathers every quantitative claim of the paper into one table: the paper's
+statement, the reproduction's value with its 95 % interval and sample size, and a verdict (holds,
+fails, not testable at this size), each computed from the stores under ``data/`` and the
+cost measurement of ``benchmarks/cost_claim.py``.
+
+The claims about where chaos is largest (paper, section 4, Figure 5):
 
 The paper reads Figure 5 (the maximum chaotic fraction over energy of each (α, σ)) as:
 
@@ -20,7 +27,9 @@ import pandas as pd
 
 from . import _validate
 
-__all__ = ["fig5_claims"]
+__all__ = ["fig5_claims", "chaos_maxima", "peak_claim", "paper_claims", "VERDICTS"]
+
+VERDICTS = ("holds", "fails", "not testable at this size")
 
 
 def _tol(a, b):
@@ -91,3 +100,201 @@ def fig5_claims(peak: pd.DataFrame, n_points: int):
                        "within 2 s.e.": bool(steps_ok),
                        "detail": f"Spearman rho(log sigma, max) = {rho:+.2f}: " + " ".join(f"{v:.2f}" for v in col)})
     return table, pd.DataFrame(claims, columns=["claim", "strict", "within 2 s.e.", "detail"])
+
+
+def chaos_maxima(levels: pd.DataFrame, indicator: str = "S", two_peaked_only: bool = False) -> pd.DataFrame:
+    """The maximum chaotic fraction over energy of each (alpha, sigma) of a sweep (Figure 5's quantity).
+
+    ``levels``: level summaries (:func:`ldpend.sweep.read_levels`).  With ``two_peaked_only``,
+    levels whose histogram of the indicator has a single peak are left out.  One row per pair:
+    ``alpha, sigma, max_fraction, energy`` (where it is attained), ``levels`` (the levels used).
+    """
+    col = f"fraction_{indicator}"
+    if col not in levels.columns:
+        raise ValueError(f"levels has no column {col!r} (a read_levels table is expected)")
+    lv = levels[levels[f"modality_{indicator}"] == 2] if two_peaked_only else levels
+    rows = []
+    for (alpha, sigma), part in lv.groupby(["alpha", "sigma"]):
+        k = part[col].idxmax()
+        rows.append({"alpha": alpha, "sigma": sigma, "max_fraction": part.loc[k, col],
+                     "energy": part.loc[k, "energy"], "levels": len(part)})
+    return pd.DataFrame(rows, columns=["alpha", "sigma", "max_fraction", "energy", "levels"])
+
+
+def _difference_interval(f1, f2, n1, n2, z=1.96):
+    """Wald interval of the difference of two independent binomial fractions."""
+    d = f1 - f2
+    half = z * np.sqrt(f1 * (1 - f1) / n1 + f2 * (1 - f2) / n2)
+    return d, d - half, d + half
+
+
+def peak_claim(levels: pd.DataFrame, low: float = 16.025, high: float = 19.025, indicator: str = "S") -> dict:
+    """The abrupt peak of Figure 6: the rise from ``low`` to the highest level between, and the fall to ``high``.
+
+    ``levels``: the summaries of one (alpha, sigma).  Returns the peak's energy and fraction, the
+    rise and the fall with their 95 % (Wald) intervals, each fraction from its level's
+    ``n_points`` (independent ensembles, so the difference's variance is the sum).
+    """
+    col = f"fraction_{indicator}"
+    lv = levels.sort_values("energy")
+    at = {e: lv[np.isclose(lv["energy"], e)] for e in (low, high)}
+    if any(len(v) != 1 for v in at.values()):
+        raise ValueError(f"levels must hold H0 = {low:g} and {high:g} once each")
+    inside = lv[(lv["energy"] > low) & (lv["energy"] < high)]
+    if inside.empty:
+        raise ValueError(f"no level between {low:g} and {high:g}")
+    top = inside.loc[inside[col].idxmax()]
+    f_low, n_low = float(at[low][col].iloc[0]), int(at[low]["n_points"].iloc[0])
+    f_high, n_high = float(at[high][col].iloc[0]), int(at[high]["n_points"].iloc[0])
+    f_top, n_top = float(top[col]), int(top["n_points"])
+    rise = _difference_interval(f_top, f_low, n_top, n_low)
+    fall = _difference_interval(f_top, f_high, n_top, n_high)
+    return {"peak_energy": float(top["energy"]), "peak_fraction": f_top, "n_points": n_top,
+            "rise": rise[0], "rise_low": rise[1], "rise_high": rise[2],
+            "fall": fall[0], "fall_low": fall[1], "fall_high": fall[2]}
+
+
+def _row(claim, paper, value, verdict, *, low=np.nan, high=np.nan, sample="", source="", detail=""):
+    if verdict not in VERDICTS:
+        raise ValueError(f"verdict must be one of {VERDICTS}, got {verdict!r}")
+    return {"claim": claim, "paper": paper, "value": float(value), "low": float(low), "high": float(high),
+            "sample": sample, "verdict": verdict, "source": source, "detail": detail}
+
+
+def paper_claims(fig6_store, slice_store, alpha1_store, fig7a_store, cost_file) -> pd.DataFrame:
+    """Every quantitative claim of the paper against the stored reproduction, one row per claim.
+
+    Parameters
+    ----------
+    fig6_store : path-like
+        A store of α = 1, σ = 8 over the paper's 170 levels (Figures 6 and 7 A, B).
+    slice_store : path-like
+        A store over the paper's 81 pairs (Figure 5; the maxima of two-peaked levels are used).
+    alpha1_store : path-like
+        A store of α = 1 and every σ_j over the paper's levels (Figure 7 C, D).
+    fig7a_store : path-like
+        The growth regime of α = 1, σ = 8 (Figure 7A) at a size where its fractions are resolved.
+    cost_file : path-like
+        The JSON written by ``benchmarks/cost_claim.py`` (LD indicators against SALI).
+
+    Returns
+    -------
+    DataFrame
+        ``claim`` (the paper's statement), ``paper`` (its number, if any), ``value`` (the
+        reproduction's), ``low``, ``high`` (its 95 % interval where one applies), ``sample``
+        (ensemble sizes), ``verdict`` (one of :data:`VERDICTS`), ``source`` (the store or file),
+        ``detail``.
+    """
+    import json
+    from pathlib import Path
+
+    from scipy.stats import spearmanr
+
+    from . import fits, sweep
+    from .model import DoublePendulum
+    from .threshold import classify
+
+    rows = []
+    # Figure 5: where chaos is largest
+    slice_levels, _ = sweep.read_complete_levels(slice_store)
+    n_slice = sweep.Store.open(slice_store).settings.n_points
+    peak = chaos_maxima(slice_levels, "S", two_peaked_only=True)
+    maxima, claims = fig5_claims(peak, n_slice)
+    sample = (f"{len(peak)} pairs x {slice_levels.groupby(['alpha', 'sigma']).size().max()} levels x "
+              f"{n_slice} points")
+    src = Path(slice_store).name
+    groups = [("For every σ the maximum over α is at equal lengths (α = 1)", "maximum at alpha = 1"),
+              ("For every σ the maximum decreases monotonically as α moves away from 1", "decreases away"),
+              ("For α > 1 chaos increases as σ gets smaller", "> 1: more chaos"),
+              ("For α < 1 chaos increases as σ gets larger", "< 1: more chaos")]
+    for claim, key in groups:
+        part = claims[claims.claim.str.contains(key, regex=False)]
+        k, n = int(part["within 2 s.e."].sum()), len(part)
+        failing = "; ".join(part.loc[~part["within 2 s.e."], "claim"].str.split(":").str[0])
+        detail = f"{k} of {n} hold within two standard errors ({int(part.strict.sum())} strictly)" + \
+            (f"; not at {failing}" if failing else "")
+        verdict = "holds" if k == n else "fails"
+        if "more chaos" in key:  # a trend: every column's rank correlation of the claimed sign, p < 0.05
+            sign = -1 if ">" in key else 1
+            cols = [a for a in maxima.columns if (a > 1 if sign < 0 else a < 1) and maxima[a].notna().sum() >= 3]
+            tests = {a: spearmanr(np.log2(maxima[a].dropna().index), maxima[a].dropna()) for a in cols}
+            ok = [a for a, t in tests.items() if sign * t.statistic > 0 and t.pvalue < 0.05]
+            k, n = len(ok), len(cols)
+            verdict = "holds" if k == n else "fails"
+            detail = (f"Spearman rho of the claimed sign with p < 0.05 in {k} of {n} columns ("
+                      + ", ".join(f"alpha = {a:g}: {t.statistic:+.2f}" for a, t in tests.items()) + "); " + detail)
+        rows.append(_row(claim, "", k / n, verdict, sample=sample, source=src, detail=detail))
+    # Figure 6: the abrupt peak at alpha = 1, sigma = 8
+    lv6 = sweep.read_levels(fig6_store)
+    lv6 = lv6[(lv6.alpha == 1.0) & (lv6.sigma == 8.0)]
+    n6 = int(lv6.n_points.iloc[0])
+    src6 = Path(fig6_store).name
+    pk = peak_claim(lv6)
+    for what in ("rise", "fall"):
+        ok = pk[f"{what}_low"] > 0
+        rows.append(_row(f"α = 1, σ = 8: chaos {'rises' if what == 'rise' else 'falls'} by about 15 % "
+                         f"{'from H0 = 16.025 to the peak' if what == 'rise' else 'from the peak to H0 = 19.025'}",
+                         "about 0.15", pk[what], "holds" if ok else "not testable at this size",
+                         low=pk[f"{what}_low"], high=pk[f"{what}_high"], sample=f"{n6} points per level",
+                         source=src6, detail=f"peak {pk['peak_fraction']:.3f} at H0 = {pk['peak_energy']:g}"))
+    # Figure 7 B: the decay above H4 at alpha = 1, sigma = 8
+    pend = DoublePendulum(1.0, 8.0)
+    lo, hi = fits.decay_window(pend)
+    win = lv6[(lv6.energy > lo) & (lv6.energy < hi)].sort_values("energy")
+    e = fits.fit_exponential(win.energy.to_numpy(), win.fraction_S.to_numpy(), "exp_decay")
+    lin = fits.fit_linear(win.energy.to_numpy(), win.fraction_S.to_numpy())
+    for model, fit, paper in (("exponential", e, 0.9586), ("linear", lin, 0.8048)):
+        rows.append(_row(f"α = 1, σ = 8, above H4: R² of the {model} fit", f"{paper:g}", fit.r2,
+                         "holds" if e.r2 > lin.r2 else "fails", sample=f"{len(win)} levels x {n6} points",
+                         source=src6, detail="the verdict: the exponential fits better than the line"))
+    # Figure 7 C, D: every sigma at alpha = 1
+    lv1 = sweep.read_levels(alpha1_store)
+    n1 = sweep.Store.open(alpha1_store).settings.n_points
+    table = fits.fit_table(lv1)
+    src1 = Path(alpha1_store).name
+    decay = table[table.regime == "decay"]
+    k = int((decay.R2_exp > decay.R2_lin).sum())
+    rows.append(_row("α = 1, every σ: above H4 the fraction decays exponentially (better than a line)", "",
+                     k / len(decay), "holds" if k == len(decay) else "fails",
+                     sample=f"{len(decay)} σ x {int(decay.levels.median())} levels x {n1} points", source=src1,
+                     detail=f"exponential R² above the line's for {k} of {len(decay)} σ"))
+    growth = table[(table.regime == "growth") & table.R2_exp.notna() & (table.levels >= 15)]
+    k = int((growth.R2_exp > growth.R2_lin).sum())
+    # below 10^3 points most growth-regime fractions are 0 or single-peak decisions: no fit is meaningful
+    rows.append(_row("α = 1, every σ: from H1 to the first index-1 saddle chaos grows exponentially", "",
+                     k / max(1, len(growth)), "not testable at this size" if growth.empty or n1 < 1000 else
+                     ("holds" if k == len(growth) else "fails"),
+                     sample=f"{len(growth)} σ with at least 15 levels x {n1} points", source=src1,
+                     detail=f"exponential R² above the line's for {k} of {len(growth)} σ whose window holds "
+                            "at least 15 levels"))
+    # Figure 7 A: the growth regime of alpha = 1, sigma = 8 at the paper's ensemble
+    pts7 = sweep.read_points(fig7a_store)
+    spacing7 = sweep.Store.open(fig7a_store).settings.spacing
+    counts = []
+    for energy, part in pts7.groupby("energy"):
+        res = classify(part.reset_index(drop=True), spacing=spacing7)
+        counts.append((energy, int(res.table["chaotic_D"].sum()), int(res.table["chaotic_D"].notna().sum())))
+    k7, n7 = sum(c[1] for c in counts), sum(c[2] for c in counts)
+    g = fits.fit_binomial_growth([c[0] for c in counts], [c[1] for c in counts], [c[2] for c in counts])
+    high7 = float(np.max(fits.fraction_interval([c[1] for c in counts], [c[2] for c in counts])[1]))
+    rows.append(_row("α = 1, σ = 8: from H1 to H2 chaos grows exponentially (Figure 7A)", "",
+                     k7 / n7, "fails" if k7 == 0 else ("holds" if not g.reason and g.B_low > 0 else "fails"),
+                     low=0.0, high=high7,
+                     sample=f"{len(counts)} levels x {sweep.Store.open(fig7a_store).settings.n_points} points",
+                     source=Path(fig7a_store).name,
+                     detail=f"{k7} chaotic points by D in all; " + (g.reason or f"B = {g.B:.3f} +- {g.B_se:.3f}")))
+    # the cost claim: LD indicators against SALI
+    cost = json.loads(Path(cost_file).read_text())
+    t_ld = cost["integration_time_per_point"]["ld"]
+    t_sali = cost["integration_time_per_point"]["sali_t_match"]
+    cpu = cost["cpu_seconds_per_point"]
+    ratio = t_sali / t_ld
+    rows.append(_row("The LD indicators need an integration time about three orders of magnitude less than "
+                     "classical methods", "about 1e-3", t_ld / t_sali, "holds" if ratio >= 100 else "fails",
+                     sample=f"{cost['n_points']} points at α = σ = 1, H0 = {cost['energy']:g}",
+                     source=Path(cost_file).name,
+                     detail=(f"LD: 5 trajectories to τ = {cost['tau']:g}, agreement with SALI(t = {cost['t_ref']:g}) "
+                             f"{cost['agreement_ld']['D']:.3f} by D; SALI reaches it at t_f = {cost['t_match']:g} "
+                             f"(mean time integrated {t_sali:.0f}); CPU per point: LD {cpu['ld']:.3f} s, "
+                             f"SALI to t_f {cpu['sali_t_match']:.3f} s (value: LD time / SALI time)")))
+    return pd.DataFrame(rows)

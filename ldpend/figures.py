@@ -371,17 +371,10 @@ def max_chaos_map(levels, indicator="S", two_peaked_only=False):
     whole by the single-peak rule) are left out of the maximum.  Returns the figure and a table
     with one row per pair: the maximum fraction, the energy where it is attained, the levels used.
     """
+    from .claims import chaos_maxima
+
     plt = _plt()
-    col = f"fraction_{indicator}"
-    lv = levels
-    if two_peaked_only:
-        lv = lv[lv[f"modality_{indicator}"] == 2]
-    rows = []
-    for (alpha, sigma), part in lv.groupby(["alpha", "sigma"]):
-        k = part[col].idxmax()
-        rows.append({"alpha": alpha, "sigma": sigma, "max_fraction": part.loc[k, col], "energy": part.loc[k, "energy"],
-                     "levels": len(part)})
-    table = pd.DataFrame(rows)
+    table = chaos_maxima(levels, indicator, two_peaked_only)
     alphas = sorted(table["alpha"].unique())
     sigmas = sorted(table["sigma"].unique())
     grid = np.full((len(sigmas), len(alphas)), np.nan)

@@ -1239,7 +1239,10 @@ def compare_stores(a, b, indicators=INDICATORS, by=()):
 
     Meant for the same points computed twice (another code version, tolerance or LD mode):
     the points of each common level must coincide (same seeds, so same ``theta1``, ``p1``),
-    which is checked.  Per indicator X:
+    which is checked.  Stores of different ensemble sizes but the same chunk size share the
+    smaller one's points (a task's points depend only on the seed, the level and the chunk): the
+    point columns compare those, each classified by its own store's level thresholds.  Per
+    indicator X:
 
     * ``levels``: common levels; ``modality_flips``: levels whose histogram of X has one peak
       in one store and two in the other (the single-peak rule then decides the level whole);
@@ -1275,7 +1278,8 @@ def compare_stores(a, b, indicators=INDICATORS, by=()):
         raise ValueError(f"the stores {a} and {b} have no level in common")
     pa, pb = read_points(a), read_points(b)
     pts = pa.merge(pb, on=[*key, "chunk", "index"], suffixes=("_a", "_b")).merge(levels, on=key)
-    if len(pts) != int(levels["n_points_a"].sum()) or not (
+    shared = np.minimum(levels["n_points_a"], levels["n_points_b"]).sum()
+    if len(pts) != int(shared) or not (
             np.array_equal(pts["theta1_a"], pts["theta1_b"]) and np.array_equal(pts["p1_a"], pts["p1_b"])):
         raise ValueError("the common levels of the two stores do not hold the same points "
                          "(other seeds or ensemble sizes): compare their fractions instead")

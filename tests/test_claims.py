@@ -45,3 +45,53 @@ def test_rows_and_columns_too_short_are_not_tested_and_bad_input():
         fig5_claims(_peak({**RIDGE, (1.0, 1.0): 1.5}), 100)
     with pytest.raises(ValueError, match="n_points"):
         fig5_claims(_peak(RIDGE), 0)
+
+
+def test_the_peak_claim_and_its_intervals():
+    import numpy as np
+
+    from ldpend.claims import peak_claim
+
+    levels = pd.DataFrame({"energy": [15.025, 16.025, 17.025, 18.025, 19.025, 20.025],
+                           "fraction_S": [0.5, 0.45, 0.65, 0.6, 0.5, 0.4], "n_points": 1000})
+    pk = peak_claim(levels)
+    assert pk["peak_energy"] == 17.025 and pk["peak_fraction"] == 0.65
+    assert pk["rise"] == pytest.approx(0.20) and pk["fall"] == pytest.approx(0.15)
+    half = 1.96 * np.sqrt(0.65 * 0.35 / 1000 + 0.45 * 0.55 / 1000)
+    assert pk["rise_low"] == pytest.approx(0.20 - half) and pk["rise_high"] == pytest.approx(0.20 + half)
+    with pytest.raises(ValueError, match="16.025"):
+        peak_claim(levels[levels.energy != 16.025])
+    with pytest.raises(ValueError, match="no level between"):
+        peak_claim(levels[~levels.energy.between(16.5, 18.5)])
+
+
+def test_chaos_maxima_leaves_single_peaked_levels_out_on_request():
+    from ldpend.claims import chaos_maxima
+
+    levels = pd.DataFrame({"alpha": 1.0, "sigma": 1.0, "energy": [1.0, 2.0, 3.0],
+                           "fraction_S": [0.2, 1.0, 0.6], "modality_S": [2, 1, 2]})
+    assert chaos_maxima(levels).iloc[0][["max_fraction", "energy"]].tolist() == [1.0, 2.0]
+    two = chaos_maxima(levels, two_peaked_only=True).iloc[0]
+    assert (two.max_fraction, two.energy, two.levels) == (0.6, 3.0, 2)
+    with pytest.raises(ValueError, match="fraction_D"):
+        chaos_maxima(levels, "D")
+
+
+def test_the_paper_claims_on_the_stored_sweeps():
+    """Golden verdicts of the stores under data/ (the results chapter's claims table)."""
+    from pathlib import Path
+
+    from ldpend.claims import VERDICTS, paper_claims
+
+    root = Path(__file__).resolve().parent.parent
+    data = root / "data"
+    table = paper_claims(data / "alpha1_sigma8_n200", data / "fig5_slice_n100", data / "alpha1_fast_n100",
+                         data / "fig7a_n10000", root / "benchmarks" / "results" / "cost_claim.json")
+    assert table.verdict.isin(VERDICTS).all() and table.value.notna().all()
+    assert table.claim.is_unique and len(table) == 12
+    v = table.set_index("claim").verdict
+    assert v.filter(like="R² of the").eq("holds").all()  # the exponential beats the line above H4
+    assert v.filter(like="For α > 1").eq("holds").all()
+    assert v.filter(like="from H1 to H2").eq("fails").all()  # no chaos at 10^4 points per level
+    growth = table[table.claim.str.contains("H1 to H2")].iloc[0]
+    assert growth.value == 0 and 0 < growth.high < 1e-3

@@ -713,3 +713,13 @@ def test_summaries_name_their_rule_and_are_reclassified_from_the_points(referenc
     # a reader cannot reclassify
     with pytest.raises(S.StoreError, match="opened for reading"):
         S.Store.open(path, None).reclassify()
+
+
+def test_compare_stores_of_two_sizes_pairs_the_shared_points(reference, tmp_path):
+    small = tmp_path / "small"
+    S.run_sweep(small, LEVELS, S.SweepSettings(tau=60.0, n_points=6, chunk_size=2, profile="test"),
+                executor="serial", progress=False, log=lambda m: None)
+    diff, levels = S.compare_stores(reference, small)
+    assert (diff["points"] == 6 * len(LEVELS)).all()
+    assert (diff["median_abs_dlog10"] == 0).all() and (diff["max_rel_LD"] == 0).all()  # the same rows, bit for bit
+    assert len(levels) == len(LEVELS)
