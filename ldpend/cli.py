@@ -369,6 +369,7 @@ def _cmd_indicators(args):
     atol = args.rtol if args.atol is None else args.atol
     # check every setting before anything is computed or written
     _validate.positive_scalar("tau", args.tau)
+    _validate.positive_scalar("delta", args.delta)
     _validate.tolerance("rtol", args.rtol)
     _validate.tolerance("atol", atol)
     _validate.spacing(args.spacing)

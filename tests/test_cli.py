@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import ldpend as L
 from ldpend.cli import main
 
 EXE = [sys.executable, "-m", "ldpend.cli"]
@@ -48,6 +49,7 @@ def test_info(capsys):
     (["indicators", *COMMON, "--n", "0", "--seed", "1", "--out", "x.csv"], "n must be an integer >= 1"),
     (["indicators", *COMMON, "--n", "5", "--seed", "1", "--tau", "-1", "--out", "x.csv"], "tau must be > 0"),
     (["indicators", *COMMON, "--points", "missing.csv", "--out", "x.csv"], "no such file"),
+    (["indicators", *COMMON, "--n", "5", "--seed", "1", "--delta=-1e-3", "--out", "x.csv"], "delta must be > 0"),
     (["sali", *COMMON, "--n", "3", "--seed", "1", "--threshold", "5", "--out", "x.csv"], "threshold must be < 1"),
     (["sali", *COMMON, "--n", "3", "--seed", "1", "--t-final", "0", "--out", "x.csv"], "t_final must be > 0"),
 ])
@@ -141,6 +143,20 @@ def test_sali_command_and_resume(tmp_path):
     out.unlink()
     assert main(args) == 0
     pd.testing.assert_frame_equal(pd.read_csv(out), table)
+
+
+def test_indicators_single_peak_options_reach_the_classification(tmp_path, capsys):
+    """--delta and --single-peak change only how a lone peak is judged: the values are the same."""
+    base, other = tmp_path / "base.csv", tmp_path / "other.csv"
+    assert main(_run_args(base)) == 0
+    assert main(_run_args(other, ["--delta", "1e6", "--single-peak", "split"])) == 0
+    a, b = pd.read_csv(base), pd.read_csv(other)
+    pd.testing.assert_frame_equal(a[["theta1", "p1", "LD", "D", "R", "C", "S"]], b[["theta1", "p1", "LD", "D", "R", "C", "S"]])
+    table = a.assign(status=0)
+    for x in L.INDICATORS:  # each as classify(table, delta=..., single_peak=...) says
+        for frame, kw in ((a, {}), (b, {"delta": 1e6, "single_peak": "split"})):
+            expected = L.classify(table, spacing=1e-4, **kw).table[f"chaotic_{x}"].astype(bool).to_numpy()
+            assert (frame[f"chaotic_{x}"].astype(bool).to_numpy() == expected).all()
 
 
 def test_indicators_fast_mode_is_the_default(tmp_path):
