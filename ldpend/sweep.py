@@ -84,7 +84,7 @@ from .threshold import SINGLE_PEAK_DELTA, classify
 
 __all__ = [
     "Level", "SweepSettings", "paper_energies", "paper_grid", "make_grid", "task_seed", "task_points",
-    "run_task", "Store", "run_sweep", "sweep_status", "read_complete_levels", "study_cost", "read_points", "read_levels", "reclassify", "compare_stores",
+    "run_task", "Store", "run_sweep", "sweep_status", "read_complete_levels", "study_cost", "read_points", "read_levels", "compare_stores",
     "PAPER_ALPHAS", "PAPER_SIGMAS", "ENERGY_OFFSET", "SALI_COLUMNS", "code_version", "StoreError", "ClusterError",
 ]
 
