@@ -20,7 +20,8 @@ from .section import poincare_section, sample_section, section_p1_max, section_s
 
 __all__ = ["CHAOTIC", "REGULAR", "fig1_diagram", "fig2_potential", "section_orbits", "fig3_section_indicators",
            "fig4_classification", "ld_map", "plot_ld_map", "plot_section", "fig6_fraction_vs_energy", "fig7_fits",
-           "validation_map", "compare_fraction_curves", "max_chaos_map", "fraction_curves_by_sigma"]
+           "validation_map", "compare_fraction_curves", "max_chaos_map", "max_chaos_maps",
+           "fraction_curves_by_sigma"]
 
 CHAOTIC = "tab:orange"
 REGULAR = "tab:blue"
@@ -363,6 +364,27 @@ def compare_fraction_curves(curves, pend, indicator="S", x="energy"):
     return fig, merged.set_index(x)
 
 
+def _draw_max_map(ax, table, indicator):
+    """One panel of Figure 5 on ``ax``: the table's maxima on the (alpha, sigma) grid; returns the image."""
+    alphas = sorted(table["alpha"].unique())
+    sigmas = sorted(table["sigma"].unique())
+    grid = np.full((len(sigmas), len(alphas)), np.nan)
+    for r in table.itertuples():
+        grid[sigmas.index(r.sigma), alphas.index(r.alpha)] = r.max_fraction
+    im = ax.imshow(grid, origin="lower", cmap="viridis", vmin=0.0, vmax=1.0, aspect="auto")
+    for i in range(len(sigmas)):
+        for j in range(len(alphas)):
+            if np.isfinite(grid[i, j]):
+                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center",
+                        color="white" if grid[i, j] < 0.6 else "black", fontsize=9)
+    ax.set_xticks(range(len(alphas)), [f"$2^{{{int(round(np.log2(a)))}}}$" for a in alphas])
+    ax.set_yticks(range(len(sigmas)), [f"$2^{{{int(round(np.log2(s)))}}}$" for s in sigmas])
+    ax.set_xlabel(r"$\alpha = l_1 / l_2$")
+    ax.set_ylabel(r"$\sigma = m_1 / m_2$")
+    ax.set_title(rf"${indicator}^n_L$")
+    return im
+
+
 def max_chaos_map(levels, indicator="S", two_peaked_only=False):
     """Figure 5: the maximum chaotic fraction over energy for each stored (alpha, sigma), as a map.
 
@@ -375,25 +397,35 @@ def max_chaos_map(levels, indicator="S", two_peaked_only=False):
 
     plt = _plt()
     table = chaos_maxima(levels, indicator, two_peaked_only)
-    alphas = sorted(table["alpha"].unique())
-    sigmas = sorted(table["sigma"].unique())
-    grid = np.full((len(sigmas), len(alphas)), np.nan)
-    for r in table.itertuples():
-        grid[sigmas.index(r.sigma), alphas.index(r.alpha)] = r.max_fraction
-    fig, ax = plt.subplots(figsize=(1.3 * len(alphas) + 2.5, 1.0 * len(sigmas) + 1.8))
-    im = ax.imshow(grid, origin="lower", cmap="viridis", vmin=0.0, vmax=1.0, aspect="auto")
-    for i in range(len(sigmas)):
-        for j in range(len(alphas)):
-            if np.isfinite(grid[i, j]):
-                ax.text(j, i, f"{grid[i, j]:.2f}", ha="center", va="center",
-                        color="white" if grid[i, j] < 0.6 else "black", fontsize=9)
-    ax.set_xticks(range(len(alphas)), [f"$2^{{{int(round(np.log2(a)))}}}$" for a in alphas])
-    ax.set_yticks(range(len(sigmas)), [f"$2^{{{int(round(np.log2(s)))}}}$" for s in sigmas])
-    ax.set_xlabel(r"$\alpha = l_1 / l_2$")
-    ax.set_ylabel(r"$\sigma = m_1 / m_2$")
+    n_alpha, n_sigma = table["alpha"].nunique(), table["sigma"].nunique()
+    fig, ax = plt.subplots(figsize=(1.3 * n_alpha + 2.5, 1.0 * n_sigma + 1.8))
+    im = _draw_max_map(ax, table, indicator)
     fig.colorbar(im, ax=ax, label=rf"max chaotic fraction by ${indicator}^n_L$")
     fig.tight_layout()
     return fig, table
+
+
+def max_chaos_maps(levels, indicators=("D", "S"), two_peaked_only=False):
+    """Figure 5 for several indicators side by side, one panel each, on one colour scale.
+
+    The panels are :func:`max_chaos_map`'s, each indicator's maxima taken over its own levels (with
+    ``two_peaked_only``, over the levels where its own histogram has two peaks).  Returns the
+    figure and one table for all panels: :func:`max_chaos_map`'s columns and ``indicator``.
+    """
+    from .claims import chaos_maxima
+
+    plt = _plt()
+    indicators = list(indicators)
+    if not indicators:
+        raise ValueError("indicators is empty: give at least one of D, R, C, S")
+    tables = [chaos_maxima(levels, x, two_peaked_only).assign(indicator=x) for x in indicators]
+    n_alpha, n_sigma = tables[0]["alpha"].nunique(), tables[0]["sigma"].nunique()
+    fig, axes = plt.subplots(1, len(indicators), figsize=(len(indicators) * (0.75 * n_alpha + 0.9) + 1.0,
+                                                          0.7 * n_sigma + 1.4), squeeze=False, layout="constrained")
+    for ax, table, x in zip(axes[0], tables, indicators):
+        im = _draw_max_map(ax, table, x)
+    fig.colorbar(im, ax=list(axes[0]), label="max chaotic fraction")
+    return fig, pd.concat(tables, ignore_index=True)
 
 
 def fraction_curves_by_sigma(levels, alpha=1.0, indicator="S"):

@@ -39,6 +39,26 @@ def test_max_chaos_map_takes_the_maximum_over_energy_per_pair():
     assert img.shape == (2, 3) and np.nanmax(img) == 1.0
 
 
+def test_max_chaos_maps_draws_one_panel_per_indicator_from_its_own_levels():
+    lv = _levels().assign(modality_D=2)
+    lv.loc[(lv.alpha == 0.5) & (lv.sigma == 1.0) & (lv.energy == 10.0), "fraction_D"] = 0.9
+    fig, table = figures.max_chaos_maps(lv, ("D", "S"), two_peaked_only=True)
+    assert sorted(table.indicator.unique()) == ["D", "S"] and len(table) == 12
+    d = table[(table.indicator == "D") & (table.alpha == 0.5) & (table.sigma == 1.0)].iloc[0]
+    s = table[(table.indicator == "S") & (table.alpha == 0.5) & (table.sigma == 1.0)].iloc[0]
+    assert d.max_fraction == 0.9 and s.max_fraction < 0.9
+    # the S panel leaves out its single-peaked level, the D panel (two peaks everywhere) none
+    at = table[(table.alpha == 2.0) & (table.sigma == 1.0)].set_index("indicator").levels
+    assert (at["S"], at["D"]) == (5, 6)
+    panels = [ax for ax in fig.axes if ax.images]
+    assert [ax.get_title() for ax in panels] == ["$D^n_L$", "$S^n_L$"]
+    np.testing.assert_allclose(np.nanmax(panels[0].images[0].get_array()), 0.9)
+    import pytest
+
+    with pytest.raises(ValueError, match="empty"):
+        figures.max_chaos_maps(lv, ())
+
+
 def test_compare_fraction_curves_merges_common_levels():
     lv = _levels()
     a = lv[(lv.alpha == 1.0) & (lv.sigma == 1.0)]
