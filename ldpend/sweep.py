@@ -1269,7 +1269,10 @@ def compare_stores(a, b, indicators=INDICATORS, by=()):
     summary : DataFrame
         One row per indicator (per group of ``by`` and indicator), the columns above.
     levels : DataFrame
-        The common levels with ``fraction_X`` and ``modality_X`` of both (suffixes ``_a``, ``_b``).
+        The common levels with ``fraction_X`` and ``modality_X`` of both (suffixes ``_a``, ``_b``),
+        and ``shared_fraction_X_a``, ``shared_fraction_X_b``: the chaotic share of the points the
+        two stores share at the level, each classified by its own store's level threshold (the
+        paired comparison when the stores' ensembles differ in size).
     """
     key = ["alpha", "sigma", "energy"]
     la, lb = read_levels(a), read_levels(b)
@@ -1313,5 +1316,13 @@ def compare_stores(a, b, indicators=INDICATORS, by=()):
                     "max_abs_dlog10": float(np.max(dlog[np.isfinite(dlog)])) if np.isfinite(dlog).any() else math.nan,
                     "max_rel_LD": max_rel_ld,
                 })
-    cols = [*key] + [f"{k}_{x}_{s}" for x in indicators for k in ("fraction", "modality") for s in "ab"]
+    with np.errstate(divide="ignore"):
+        for x in indicators:
+            for s in "ab":
+                flags = _chaotic(np.log10(pts[f"{x}_{s}"].to_numpy(float)),
+                                 pts[f"log10_threshold_{x}_{s}"].to_numpy(float))
+                share = pd.Series(flags, index=pts.index).groupby([pts[k] for k in key]).mean()
+                levels[f"shared_fraction_{x}_{s}"] = share.reindex(pd.MultiIndex.from_frame(levels[key])).to_numpy()
+    cols = [*key] + [f"{k}_{x}_{s}" for x in indicators for k in ("fraction", "modality", "shared_fraction")
+                     for s in "ab"]
     return pd.DataFrame(rows), levels[cols]

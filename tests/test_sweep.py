@@ -261,7 +261,10 @@ def test_level_summaries_are_merged_per_pair(tmp_path):
 def test_compare_stores_finds_what_changed(reference, tmp_path):
     import shutil
 
-    same, _ = S.compare_stores(reference, reference)
+    same, same_levels = S.compare_stores(reference, reference)
+    for x in S.INDICATORS:  # every point shared: the shared fractions are the level fractions
+        np.testing.assert_allclose(same_levels[f"shared_fraction_{x}_a"], same_levels[f"fraction_{x}_a"])
+        np.testing.assert_allclose(same_levels[f"shared_fraction_{x}_b"], same_levels[f"fraction_{x}_b"])
     assert (same[["modality_flips", "class_diff", "class_diff_common", "levels_diff_gt_0.05"]] == 0).all().all()
     assert (same["fraction_max_abs_diff"] == 0).all() and (same["median_abs_dlog10"] == 0).all()
     assert (same["max_abs_dlog10"] == 0).all() and (same["max_rel_LD"] == 0).all()
@@ -723,3 +726,11 @@ def test_compare_stores_of_two_sizes_pairs_the_shared_points(reference, tmp_path
     assert (diff["points"] == 6 * len(LEVELS)).all()
     assert (diff["median_abs_dlog10"] == 0).all() and (diff["max_rel_LD"] == 0).all()  # the same rows, bit for bit
     assert len(levels) == len(LEVELS)
+    # the small store's points are all shared; the reference's thresholds classify the same 6 points
+    ref_pts = S.read_points(reference).merge(S.read_levels(reference), on=["alpha", "sigma", "energy"])
+    ref_pts = ref_pts[ref_pts["index"] < 6]
+    key = ["alpha", "sigma", "energy"]
+    for x in S.INDICATORS:
+        np.testing.assert_allclose(levels[f"shared_fraction_{x}_b"], levels[f"fraction_{x}_b"])
+        share = (np.log10(ref_pts[x]) > ref_pts[f"log10_threshold_{x}"]).groupby([ref_pts[k] for k in key]).mean()
+        np.testing.assert_allclose(levels.set_index(key)[f"shared_fraction_{x}_a"], share.reindex(levels.set_index(key).index))
