@@ -167,7 +167,7 @@ def paper_claims(fig6_store, slice_store, alpha1_store, fig7a_store, cost_file) 
     Parameters
     ----------
     fig6_store : path-like
-        A store of α = 1, σ = 8 over the paper's 170 levels (Figures 6 and 7 A, B).
+        A store of α = 1, σ = 8 over the paper's levels (Figures 6 and 7 A, B; the levels it holds).
     slice_store : path-like
         A store over the paper's 81 pairs (Figure 5; the maxima of two-peaked levels are used).
     alpha1_store : path-like
