@@ -217,12 +217,14 @@ def _parser():
                     "single-peak rule). 'curves': the chaotic fraction against energy for one α and every "
                     "stored σ (energy axis split at H4). The figure's table is printed, and written with --table.",
         epilog="Examples:\n  ldpend plot map --store data/fig5_slice_n100 --out fig5.png --table fig5.csv\n"
+               "  ldpend plot map --store data/fig5_slice_n100 --indicator D S --out fig5_DS.png\n"
                "  ldpend plot curves --store data/alpha1_fast_n100 --alpha 1 --out curves.png",
     )
     pl.add_argument("figure", choices=["map", "curves"], help="which figure")
     pl.add_argument("--store", type=Path, required=True, help="the store directory")
     pl.add_argument("--out", type=Path, required=True, help="image file (PNG, PDF or SVG, by its suffix)")
-    pl.add_argument("--indicator", choices=["D", "R", "C", "S"], default="S", help="chaos indicator")
+    pl.add_argument("--indicator", choices=["D", "R", "C", "S"], nargs="+", default=["S"],
+                    help="chaos indicator; map: several draw one panel each, side by side (e.g. D S)")
     pl.add_argument("--alpha", type=_float("alpha"), default=1.0, help="length ratio of the curves")
     pl.add_argument("--all-levels", action="store_true",
                     help="map: take the maximum over every level, single-peaked ones included")
@@ -491,17 +493,24 @@ def _cmd_plot(args):
                          f"(see ldpend sweep --store {args.store} --status)")
     print(f"{len(done)} of {len(status)} pairs of {args.store} complete ({len(levels)} levels); "
           f"incomplete pairs are left out")
+    indicators = list(dict.fromkeys(args.indicator))
     if args.figure == "map":
-        fig, table = figures.max_chaos_map(levels, indicator=args.indicator, two_peaked_only=not args.all_levels)
-        if table.empty:
-            raise ValueError(f"no level of the complete pairs has a two-peaked {args.indicator} histogram; "
-                             "use --all-levels")
+        two_peaked_only = not args.all_levels
+        if len(indicators) == 1:
+            fig, table = figures.max_chaos_map(levels, indicator=indicators[0], two_peaked_only=two_peaked_only)
+        else:
+            fig, table = figures.max_chaos_maps(levels, indicators, two_peaked_only=two_peaked_only)
+        for x in indicators:
+            if table.empty or ("indicator" in table and not (table["indicator"] == x).any()):
+                raise ValueError(f"no level of the complete pairs has a two-peaked {x} histogram; use --all-levels")
     else:
+        if len(indicators) != 1:
+            raise ValueError(f"curves draws one indicator; got --indicator {' '.join(indicators)}")
         _validate.positive_scalar("alpha", args.alpha)
         if not np.any(levels["alpha"] == args.alpha):
             raise ValueError(f"no complete pair with alpha = {args.alpha:g} in {str(args.store)!r} "
                              f"(complete: alpha in {sorted(done.alpha.unique().tolist())})")
-        fig, table = figures.fraction_curves_by_sigma(levels, alpha=args.alpha, indicator=args.indicator)
+        fig, table = figures.fraction_curves_by_sigma(levels, alpha=args.alpha, indicator=indicators[0])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=args.dpi, bbox_inches="tight")
     print(table.to_string(index=False, float_format=lambda x: f"{x:.3f}"))

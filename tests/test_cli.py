@@ -197,6 +197,18 @@ def test_plot_draws_figures_from_a_store(tmp_path, capsys):
         assert main(argv) == 0
         table = pd.read_csv(tmp_path / "map.csv")
         np.testing.assert_allclose(table.set_index("sigma").max_fraction, two.groupby("sigma").fraction_S.max())
+    # two indicators: one panel each, one table with an indicator column
+    both = tmp_path / "DS.png"
+    assert main(["plot", "map", "--store", str(store), "--out", str(both), "--indicator", "D", "S", "--all-levels",
+                 "--table", str(tmp_path / "DS.csv")]) == 0
+    table = pd.read_csv(tmp_path / "DS.csv")
+    assert sorted(table.indicator.unique()) == ["D", "S"] and both.stat().st_size > 1000
+    np.testing.assert_allclose(table[table.indicator == "D"].set_index("sigma").max_fraction,
+                               levels.groupby("sigma").fraction_D.max())
+    capsys.readouterr()
+    assert main(["plot", "curves", "--store", str(store), "--out", str(tmp_path / "c.png"), "--indicator", "D",
+                 "S"]) == 2
+    assert "curves draws one indicator" in capsys.readouterr().err
     svg = tmp_path / "curves.svg"
     assert main(["plot", "curves", "--store", str(store), "--out", str(svg), "--indicator", "D"]) == 0
     assert "<svg" in svg.read_text()
