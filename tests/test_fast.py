@@ -321,12 +321,32 @@ def test_hermite_rule_moves_the_ld_little(references, monkeypatch):
         assert abs(now / ref - 1) < 1e-8
 
 
+def _taylor_steps(pend, state, tau, tol):
+    """The sizes of heyoka's Taylor steps along one fast-mode trajectory to ``tau`` (the last,
+    shortened to end at ``tau``, left out), read by a step callback."""
+    steps, scales = fast.pilot(pend, state, tau, tol)
+    ta = fast._integrator(fast.heyoka_tolerance(tol))
+    pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH, [scales[0]] * fast.BATCH])
+    fast._set_lanes(ta, np.repeat(state[:1], fast.BATCH, axis=0), pars)
+    times = [0.0]
+
+    def record(_):
+        times.append(float(ta.time[0]))
+        return True
+
+    ta.propagate_until(np.full(fast.BATCH, tau), callback=record)
+    return np.diff(times)[:-1]
+
+
 def test_panels_follow_the_step_size(monkeypatch):
-    """An orbit whose Taylor step varies 14-fold along it (alpha = 2, sigma = 1/4; one of
-    benchmarks/fast_ld.py's HOLDOUT): with base panels of 4 *mean* steps alone, the LD misses the
-    converged one by more than 1e-7 (panels of 15 steps in the fast phases); with the base panels
-    cut where the steps are short (fast.SPLIT) it is within 5e-9."""
+    """An orbit whose Taylor step varies more than ten-fold along it (alpha = 2, sigma = 1/4; one
+    of benchmarks/fast_ld.py's HOLDOUT; largest / smallest step at tol 1e-8, the last step left
+    out): with base panels of 4 *mean* steps alone, the LD misses the converged one by more than
+    1e-7 (panels of 15 steps in the fast phases); with the base panels cut where the steps are
+    short (fast.SPLIT) it is within 5e-9."""
     pend, s = _state(2.0, 0.25, 7.0, 1.4674, -4.5672)
+    h = _taylor_steps(pend, s, 700.0, 1e-8)
+    assert h.max() / h.min() > 10
     ref = fast.reference_ld(pend, s)[0]
     for tol in (1e-8, 2e-9):
         ld = L.lagrangian_descriptor(pend, s, mode="fast", rtol=tol, atol=tol)[0]
