@@ -492,13 +492,15 @@ def fraction_curves_by_sigma(levels, alpha=1.0, indicator="S"):
 
 
 def relative_differences_by_sali(points, spacing, deltas=(1e-2, 1e-3), indicators=INDICATORS):
-    """Histograms of each point's relative LD difference (:func:`ldpend.threshold.relative_differences`),
+    r"""Histograms of each point's relative LD difference (:func:`ldpend.threshold.relative_differences`),
     SALI-chaotic and SALI-regular points apart, with the critical values ``deltas`` of the single-peak rule.
 
     ``points``: rows of a sweep with SALI labels (:func:`ldpend.sweep.read_points`; columns
     ``chaotic_SALI``, ``SALI_status``); each level is scaled by its own median LD.  Returns the
-    figure and a table per indicator: the share of SALI-chaotic points below and of SALI-regular
-    points above each critical value.
+    figure and a table per indicator and critical value: the share of SALI-chaotic points at or
+    below it (``chaotic_below``) and of SALI-regular points above it (``regular_above``), and each
+    class's median :math:`\log_{10}\delta` (``chaotic_median``, ``regular_median``; the same on
+    every critical value's row).
     """
     from .threshold import relative_differences
 
@@ -517,11 +519,13 @@ def relative_differences_by_sali(points, spacing, deltas=(1e-2, 1e-3), indicator
             bins = np.linspace(np.min(v[fin]), np.max(v[fin]), 41)
             ax.hist(v[fin & chaotic], bins=bins, color="tab:red", alpha=0.6, label="chaotic (SALI)")
             ax.hist(v[fin & ~chaotic], bins=bins, color="tab:blue", alpha=0.6, label="regular (SALI)")
+            medians = {"chaotic_median": float(np.median(v[ok & chaotic])),
+                       "regular_median": float(np.median(v[ok & ~chaotic]))}
             for d, style in zip(deltas, ("--", ":", "-.")):
                 ax.axvline(np.log10(d), color="k", ls=style, lw=1, label=rf"$\delta = 10^{{{np.log10(d):.0f}}}$")
                 rows.append({"indicator": x, "delta": d,
                              "chaotic_below": float(np.mean(v[ok & chaotic] <= np.log10(d))),
-                             "regular_above": float(np.mean(v[ok & ~chaotic] > np.log10(d)))})
+                             "regular_above": float(np.mean(v[ok & ~chaotic] > np.log10(d))), **medians})
             ax.set_xlabel(rf"$\log_{{10}}\,\delta$ of ${x}$")
     np.atleast_1d(axes)[0].set_ylabel("points")
     np.atleast_1d(axes)[0].legend(fontsize=7)

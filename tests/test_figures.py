@@ -124,3 +124,4 @@ def test_relative_differences_by_sali_counts_each_class_on_each_side():
     for x in "DRCS":  # the same relative differences through each indicator's scale
         assert t.loc[(x, 1e-3), "chaotic_below"] == 0.0 and t.loc[(x, 1e-3), "regular_above"] == 0.0
         assert t.loc[(x, 1e-2), "chaotic_below"] == t.loc[("D", 1e-2), "chaotic_below"] > 0.9
+        assert abs(t.loc[(x, 1e-2), "chaotic_median"] + 2.3) < 0.1 and abs(t.loc[(x, 1e-3), "regular_median"] + 5.5) < 0.2
