@@ -324,7 +324,7 @@ def test_hermite_rule_moves_the_ld_little(references, monkeypatch):
 def _taylor_steps(pend, state, tau, tol):
     """The sizes of heyoka's Taylor steps along one fast-mode trajectory to ``tau`` (the last,
     shortened to end at ``tau``, left out), read by a step callback."""
-    steps, scales = fast.pilot(pend, state, tau, tol)
+    _, scales = fast.pilot(pend, state, tau, tol)
     ta = fast._integrator(fast.heyoka_tolerance(tol))
     pars = np.array([[pend.alpha] * fast.BATCH, [pend.beta] * fast.BATCH, [scales[0]] * fast.BATCH])
     fast._set_lanes(ta, np.repeat(state[:1], fast.BATCH, axis=0), pars)
