@@ -27,7 +27,7 @@ import pandas as pd
 
 from . import _validate
 
-__all__ = ["fig5_claims", "chaos_maxima", "peak_claim", "paper_claims", "VERDICTS"]
+__all__ = ["fig5_claims", "fig5_shape", "chaos_maxima", "peak_claim", "paper_claims", "VERDICTS"]
 
 VERDICTS = ("holds", "fails", "not testable at this size")
 
@@ -100,6 +100,50 @@ def fig5_claims(peak: pd.DataFrame, n_points: int):
                        "within 2 s.e.": bool(steps_ok),
                        "detail": f"Spearman rho(log sigma, max) = {rho:+.2f}: " + " ".join(f"{v:.2f}" for v in col)})
     return table, pd.DataFrame(claims, columns=["claim", "strict", "within 2 s.e.", "detail"])
+
+
+def fig5_shape(table: pd.DataFrame, ridge=(0.5, 2.0)):
+    """Where each row of a Figure 5 table peaks and how each column trends with σ.
+
+    The descriptive reading of the map behind the claims of :func:`fig5_claims`: a ridge of
+    chaos around equal lengths, and the σ-trend of each α.
+
+    Parameters
+    ----------
+    table : DataFrame
+        Maxima with rows σ and columns α (the first output of :func:`fig5_claims`).
+    ridge : (float, float)
+        The α interval that counts as the ridge around α = 1 (inclusive).
+
+    Returns
+    -------
+    rows : DataFrame
+        Index σ: ``alpha_at_max``, ``alpha_at_min`` (the first α attaining the row's extreme),
+        ``max_fraction``, ``on_ridge`` (``alpha_at_max`` within ``ridge``).
+    columns : DataFrame
+        Index α: ``rho``, the Spearman rank correlation of log2 σ with the maximum down the
+        column (NaN where the column is constant or holds fewer than three σ), ``min``, ``max``.
+    """
+    from scipy.stats import spearmanr
+
+    if not isinstance(table, pd.DataFrame) or table.empty:
+        raise ValueError("table must be a non-empty DataFrame of maxima (rows sigma, columns alpha)")
+    values = table.to_numpy(dtype=float)
+    if np.any((values[~np.isnan(values)] < 0) | (values[~np.isnan(values)] > 1)):
+        raise ValueError("the maxima must lie in [0, 1]")
+    lo, hi = (float(x) for x in ridge)
+    if not 0 < lo <= 1 <= hi:
+        raise ValueError(f"ridge must be an interval (lo, hi) with 0 < lo <= 1 <= hi, got {ridge!r}")
+    rows = pd.DataFrame({"alpha_at_max": table.idxmax(axis=1), "alpha_at_min": table.idxmin(axis=1),
+                         "max_fraction": table.max(axis=1)})
+    rows["on_ridge"] = rows.alpha_at_max.between(lo, hi)
+    cols = []
+    for alpha in table.columns:
+        col = table[alpha].dropna()
+        rho = spearmanr(np.log2(col.index.to_numpy(dtype=float)), col.to_numpy()).statistic \
+            if len(col) >= 3 and col.nunique() > 1 else np.nan
+        cols.append({"alpha": alpha, "rho": float(rho), "min": col.min(), "max": col.max()})
+    return rows, pd.DataFrame(cols).set_index("alpha")
 
 
 def chaos_maxima(levels: pd.DataFrame, indicator: str = "S", two_peaked_only: bool = False) -> pd.DataFrame:

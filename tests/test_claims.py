@@ -47,6 +47,32 @@ def test_rows_and_columns_too_short_are_not_tested_and_bad_input():
         fig5_claims(_peak(RIDGE), 0)
 
 
+def test_fig5_shape_reads_the_ridge_and_the_trends():
+    import numpy as np
+
+    from ldpend.claims import fig5_shape
+
+    values = {**RIDGE, (4.0, 0.5): 0.30, (4.0, 1.0): 0.20, (4.0, 2.0): 0.10}
+    table, _ = fig5_claims(_peak(values), n_points=100)
+    rows, cols = fig5_shape(table)
+    assert rows.on_ridge.all() and (rows.alpha_at_min == 4.0).all()
+    assert rows.loc[0.5, "alpha_at_max"] == 1.0 and rows.loc[2.0, "max_fraction"] == 0.80
+    assert cols.loc[2.0, "rho"] == pytest.approx(-1.0) and cols.loc[0.5, "rho"] == pytest.approx(1.0)
+    assert np.isnan(cols.loc[1.0, "rho"])  # a constant column has no rank correlation
+    assert (cols.loc[4.0, "min"], cols.loc[4.0, "max"]) == (0.10, 0.30)
+    rows, _ = fig5_shape(table, ridge=(1.0, 1.0))
+    assert rows.on_ridge.all()
+    off = table.copy()
+    off.loc[1.0, 4.0] = 0.95  # the row sigma = 1 now peaks at alpha = 4, off the ridge
+    assert list(fig5_shape(off)[0].on_ridge) == [True, False, True]
+    with pytest.raises(ValueError, match="ridge"):
+        fig5_shape(table, ridge=(2.0, 4.0))
+    with pytest.raises(ValueError, match=r"\[0, 1\]"):
+        fig5_shape(table * 2)
+    with pytest.raises(ValueError, match="non-empty"):
+        fig5_shape(table.iloc[:0])
+
+
 def test_the_peak_claim_and_its_intervals():
     import numpy as np
 
