@@ -125,3 +125,21 @@ def test_relative_differences_by_sali_counts_each_class_on_each_side():
         assert t.loc[(x, 1e-3), "chaotic_below"] == 0.0 and t.loc[(x, 1e-3), "regular_above"] == 0.0
         assert t.loc[(x, 1e-2), "chaotic_below"] == t.loc[("D", 1e-2), "chaotic_below"] > 0.9
         assert abs(t.loc[(x, 1e-2), "chaotic_median"] + 2.3) < 0.1 and abs(t.loc[(x, 1e-3), "regular_median"] + 5.5) < 0.2
+
+
+def test_ld_map_is_the_forward_ld_over_the_section_and_nan_outside():
+    import ldpend as L
+    from ldpend.section import on_section, section_p1_max, section_state, section_theta1_max
+
+    pend, energy = L.DoublePendulum(1.0, 1.0), 0.5  # below H3: the section ends at theta1 < pi
+    th, p1, ld = figures.ld_map(pend, energy, 6, tau=3.0)
+    assert ld.shape == (6, 6) and th[0] == 0.0 and th[-1] == section_theta1_max(pend, energy) < np.pi
+    np.testing.assert_allclose(p1, -p1[::-1])
+    assert p1[-1] == np.nanmax(section_p1_max(pend, energy, th))
+    tt, pp = np.meshgrid(th, p1)
+    inside = on_section(pend, energy, tt, pp)
+    assert 0 < inside.sum() < inside.size and np.isnan(ld[:, -1]).all()  # no p1 at the section's turning point
+    np.testing.assert_array_equal(np.isnan(ld), ~inside)
+    direct = L.lagrangian_descriptor(pend, section_state(pend, energy, tt[inside], pp[inside]), tau=3.0)
+    np.testing.assert_array_equal(ld[inside], direct)
+    assert (direct > 0).all()

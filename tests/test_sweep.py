@@ -258,6 +258,26 @@ def test_level_summaries_are_merged_per_pair(tmp_path):
     pd.testing.assert_frame_equal(rebuilt.drop(columns="seconds"), out.drop(columns="seconds"))
 
 
+def test_read_complete_levels_leaves_out_a_pair_with_a_level_still_to_compute(reference, tmp_path):
+    import shutil
+
+    path = tmp_path / "store"
+    shutil.copytree(reference, path)
+    with S.Store.open(path, write=True) as store:  # a later request adds an energy to sigma = 8, not yet computed
+        store.record_grid(LEVELS + [S.Level(1.0, 8.0, 6.0)])
+    levels, status = S.read_complete_levels(path)
+    assert sorted(set(zip(levels.alpha, levels.sigma))) == [(1.0, 1.0)]
+    pd.testing.assert_frame_equal(levels.reset_index(drop=True),
+                                  S.read_levels(path).query("sigma == 1.0").reset_index(drop=True))
+    s = status.set_index("sigma")
+    assert (s.loc[1.0, "levels"], s.loc[1.0, "levels_done"]) == (1, 1)
+    assert (s.loc[8.0, "levels"], s.loc[8.0, "levels_done"]) == (2, 1)
+    # computing the missing level completes the pair
+    S.run_sweep(path, [S.Level(1.0, 8.0, 6.0)], SETTINGS, executor="serial", progress=False, log=lambda m: None)
+    levels, _ = S.read_complete_levels(path)
+    assert sorted(set(zip(levels.alpha, levels.sigma))) == [(1.0, 1.0), (1.0, 8.0)] and len(levels) == 3
+
+
 def test_compare_stores_finds_what_changed(reference, tmp_path):
     import shutil
 
