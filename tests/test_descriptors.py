@@ -67,6 +67,22 @@ def test_golden_regular_ld():
     assert L.lagrangian_descriptor(pend, s)[0] == pytest.approx(golden, rel=1e-4)
 
 
+def test_convergence_table_errors_fall_with_the_tolerance_against_the_reference():
+    from ldpend.descriptors import convergence_table
+    from ldpend.fast import REFERENCE_TOL, reference_ld
+
+    pend = L.DoublePendulum(1.0, 8.0)
+    states = L.section_state(pend, -9.0, np.array([0.2, 0.3]), np.array([0.5, 0.2]))
+    table = convergence_table(pend, states, rtols=(1e-6, 1e-10), tau=30.0)
+    assert list(table.columns) == ["state", "mode", "rtol", "LD", "rel_error"] and len(table) == 2 * 2 * 2 + 2
+    ref = table[table["mode"] == "reference"]
+    assert (ref.rtol == REFERENCE_TOL).all() and (ref.rel_error == 0).all()
+    np.testing.assert_array_equal(ref.LD, reference_ld(pend, states, tau=30.0))
+    err = table[table["mode"] != "reference"].pivot_table(index=["mode", "state"], columns="rtol", values="rel_error")
+    assert (err[1e-10] < err[1e-6]).all() and (err[1e-10] < 1e-8).all()
+    assert (err.loc["fast", 1e-6] < err.loc["paper", 1e-6]).all()  # at equal tolerance the fast mode is the more accurate
+
+
 @pytest.mark.parametrize("alpha,sigma,energy,theta1,p1", REGULAR + CHAOTIC + [(1.0, 8.0, 100.0, 1.0, 3.0)])
 def test_energy_conservation(alpha, sigma, energy, theta1, p1):
     """|ΔH|/max(1, |H0|) over tau = 700: < 1e-5 (5 significant digits) at the paper's rtol = 1e-8,
