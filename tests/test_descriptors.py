@@ -80,7 +80,8 @@ def test_convergence_table_errors_fall_with_the_tolerance_against_the_reference(
     np.testing.assert_array_equal(ref.LD, reference_ld(pend, states, tau=30.0))
     err = table[table["mode"] != "reference"].pivot_table(index=["mode", "state"], columns="rtol", values="rel_error")
     assert (err[1e-10] < err[1e-6]).all() and (err[1e-10] < 1e-8).all()
-    assert (err.loc["fast", 1e-6] < err.loc["paper", 1e-6]).all()  # at equal tolerance the fast mode is the more accurate
+    # at equal tolerance the fast mode is the more accurate
+    assert (err.loc["fast", 1e-6] < err.loc["paper", 1e-6]).all()
 
 
 @pytest.mark.parametrize("alpha,sigma,energy,theta1,p1", REGULAR + CHAOTIC + [(1.0, 8.0, 100.0, 1.0, 3.0)])
