@@ -218,7 +218,7 @@ def _parser():
                     "stored σ (energy axis split at H4). The figure's table is printed, and written with --table.",
         epilog="Examples:\n  ldpend plot map --store data/fig5_slice_n100 --out fig5.png --table fig5.csv\n"
                "  ldpend plot map --store data/fig5_slice_n100 --indicator D S --out fig5_DS.png\n"
-               "  ldpend plot curves --store data/alpha1_fast_n100 --alpha 1 --out curves.png",
+               "  ldpend plot curves --store data/alpha1_n100 --alpha 1 --out curves.png",
     )
     pl.add_argument("figure", choices=["map", "curves"], help="which figure")
     pl.add_argument("--store", type=Path, required=True, help="the store directory")
