@@ -205,6 +205,43 @@ def _row(claim, paper, value, verdict, *, low=np.nan, high=np.nan, sample="", so
             "sample": sample, "verdict": verdict, "source": source, "detail": detail}
 
 
+def _fig5_rows(peak, n_points, sample, source):
+    """The claims table's rows on Figure 5 from a table of maxima (:func:`chaos_maxima`).
+
+    A claim that no row (σ) or column (α) of the table can test reads *not testable at this size*.
+    """
+    from scipy.stats import spearmanr
+
+    maxima, claims = fig5_claims(peak, n_points)
+    groups = [("For every σ the maximum over α is at equal lengths (α = 1)", "maximum at alpha = 1"),
+              ("For every σ the maximum decreases monotonically as α moves away from 1", "decreases away"),
+              ("For α > 1 chaos increases as σ gets smaller", "> 1: more chaos"),
+              ("For α < 1 chaos increases as σ gets larger", "< 1: more chaos")]
+    rows = []
+    for claim, key in groups:
+        part = claims[claims.claim.str.contains(key, regex=False)]
+        k, n = int(part["within 2 s.e."].sum()), len(part)
+        failing = "; ".join(part.loc[~part["within 2 s.e."], "claim"].str.split(":").str[0])
+        detail = f"{k} of {n} hold within two standard errors ({int(part.strict.sum())} strictly)" + \
+            (f"; not at {failing}" if failing else "")
+        verdict = "holds" if k == n else "fails"
+        if "more chaos" in key:  # a trend: every column's rank correlation of the claimed sign, p < 0.05
+            sign = -1 if ">" in key else 1
+            cols = [a for a in maxima.columns if (a > 1 if sign < 0 else a < 1) and maxima[a].notna().sum() >= 3]
+            tests = {a: spearmanr(np.log2(maxima[a].dropna().index), maxima[a].dropna()) for a in cols}
+            ok = [a for a, t in tests.items() if sign * t.statistic > 0 and t.pvalue < 0.05]
+            k, n = len(ok), len(cols)
+            verdict = "holds" if k == n else "fails"
+            detail = (f"Spearman rho of the claimed sign with p < 0.05 in {k} of {n} columns ("
+                      + ", ".join(f"alpha = {a:g}: {t.statistic:+.2f}" for a, t in tests.items()) + "); " + detail)
+        if n == 0:
+            rows.append(_row(claim, "", np.nan, "not testable at this size", sample=sample, source=source,
+                             detail="no row (sigma) or column (alpha) of the stored pairs can test it"))
+            continue
+        rows.append(_row(claim, "", k / n, verdict, sample=sample, source=source, detail=detail))
+    return rows
+
+
 def paper_claims(fig6_store, slice_store, alpha1_store, fig7a_store, cost_file) -> pd.DataFrame:
     """Every quantitative claim of the paper against the stored reproduction, one row per claim.
 
@@ -232,42 +269,17 @@ def paper_claims(fig6_store, slice_store, alpha1_store, fig7a_store, cost_file) 
     import json
     from pathlib import Path
 
-    from scipy.stats import spearmanr
-
     from . import fits, sweep
     from .model import DoublePendulum
     from .threshold import classify
 
-    rows = []
     # Figure 5: where chaos is largest
     slice_levels, _ = sweep.read_complete_levels(slice_store)
     n_slice = sweep.Store.open(slice_store).settings.n_points
     peak = chaos_maxima(slice_levels, "S", two_peaked_only=True)
-    maxima, claims = fig5_claims(peak, n_slice)
     sample = (f"{len(peak)} pairs x {slice_levels.groupby(['alpha', 'sigma']).size().max()} levels x "
               f"{n_slice} points")
-    src = Path(slice_store).name
-    groups = [("For every σ the maximum over α is at equal lengths (α = 1)", "maximum at alpha = 1"),
-              ("For every σ the maximum decreases monotonically as α moves away from 1", "decreases away"),
-              ("For α > 1 chaos increases as σ gets smaller", "> 1: more chaos"),
-              ("For α < 1 chaos increases as σ gets larger", "< 1: more chaos")]
-    for claim, key in groups:
-        part = claims[claims.claim.str.contains(key, regex=False)]
-        k, n = int(part["within 2 s.e."].sum()), len(part)
-        failing = "; ".join(part.loc[~part["within 2 s.e."], "claim"].str.split(":").str[0])
-        detail = f"{k} of {n} hold within two standard errors ({int(part.strict.sum())} strictly)" + \
-            (f"; not at {failing}" if failing else "")
-        verdict = "holds" if k == n else "fails"
-        if "more chaos" in key:  # a trend: every column's rank correlation of the claimed sign, p < 0.05
-            sign = -1 if ">" in key else 1
-            cols = [a for a in maxima.columns if (a > 1 if sign < 0 else a < 1) and maxima[a].notna().sum() >= 3]
-            tests = {a: spearmanr(np.log2(maxima[a].dropna().index), maxima[a].dropna()) for a in cols}
-            ok = [a for a, t in tests.items() if sign * t.statistic > 0 and t.pvalue < 0.05]
-            k, n = len(ok), len(cols)
-            verdict = "holds" if k == n else "fails"
-            detail = (f"Spearman rho of the claimed sign with p < 0.05 in {k} of {n} columns ("
-                      + ", ".join(f"alpha = {a:g}: {t.statistic:+.2f}" for a, t in tests.items()) + "); " + detail)
-        rows.append(_row(claim, "", k / n, verdict, sample=sample, source=src, detail=detail))
+    rows = _fig5_rows(peak, n_slice, sample, Path(slice_store).name)
     # Figure 6: the abrupt peak at alpha = 1, sigma = 8
     lv6 = sweep.read_levels(fig6_store)
     lv6 = lv6[(lv6.alpha == 1.0) & (lv6.sigma == 8.0)]

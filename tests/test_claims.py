@@ -103,6 +103,22 @@ def test_chaos_maxima_leaves_single_peaked_levels_out_on_request():
         chaos_maxima(levels, "D")
 
 
+def test_figure_5_claims_a_partial_grid_cannot_test_read_not_testable():
+    """A grid without alpha < 1 (a slice stored so far) tests the other three claims and says so for the fourth."""
+    from ldpend.claims import _fig5_rows
+
+    right = {(a, s): f for (a, s), f in RIDGE.items() if a >= 1.0}
+    right.update({(4.0, 0.5): 0.45, (4.0, 1.0): 0.40, (4.0, 2.0): 0.30})
+    rows = pd.DataFrame(_fig5_rows(_peak(right), 100, "9 pairs", "store")).set_index("claim")
+    assert len(rows) == 4
+    less = rows.loc["For α < 1 chaos increases as σ gets larger"]
+    assert less.verdict == "not testable at this size" and pd.isna(less.value)
+    assert rows.loc["For every σ the maximum over α is at equal lengths (α = 1)"].verdict == "holds"
+    assert rows.loc["For every σ the maximum over α is at equal lengths (α = 1)"].value == 1.0
+    more = rows.loc["For α > 1 chaos increases as σ gets smaller"]
+    assert more.verdict == "holds" and more.value == 1.0  # both columns fall as sigma grows
+
+
 def test_the_paper_claims_on_the_stored_sweeps():
     """Golden verdicts of the stores under data/ (the results chapter's claims table)."""
     from pathlib import Path
