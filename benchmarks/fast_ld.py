@@ -20,23 +20,17 @@ cost
     mode, heyoka's bare flow (same integrator, tolerance and momentum scales, no LD: the floor), and
     the fast mode's pieces (pilot; flow in its chunks with and without continuous output; node
     states).  Targets: paper/fast >= 3, scipy/fast >= 1000.
-scale
-    Core-hours of the paper's full study from the stored sweeps' own timings
-    (``ldpend.sweep.study_cost``); three stored levels recomputed with this checkout's code: their timings
-    against the stored ones, and whether the points are bitwise the stored ones.
 
-Usage:  python benchmarks/fast_ld.py [--part accuracy|holdout|cost|scale|all] [--quick]  (``--quick``: two
-points per set, one level for scale, printed, no file written).  No wall-clock time is asserted: it only prints.
+Usage:  python benchmarks/fast_ld.py [--part accuracy|holdout|cost|all] [--quick]  (``--quick``: two
+points per set, printed, no file written).  No wall-clock time is asserted: it only prints.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
-import json
 import math
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -47,7 +41,7 @@ import pandas as pd
 from scipy.integrate import solve_ivp
 
 import ldpend as L
-from ldpend import fast, sweep
+from ldpend import fast
 from ldpend.descriptors import integrate_ld
 from ldpend.section import neighbours
 
@@ -57,7 +51,6 @@ from _machine import cpu  # noqa: E402
 from bench_engine import rhs_numpy  # noqa: E402
 
 RESULTS = HERE / "results"
-DATA = HERE.parent / "data"
 TAU, P, TOL = 700.0, 0.5, 1e-8
 INDICATORS = ["D", "R", "C", "S"]
 pd.set_option("display.width", 250)
@@ -91,9 +84,6 @@ HOLDOUT = [
     (2.0, 0.25, 7.0, 1.1592, 0.2334), (2.0, 0.25, 7.0, 1.4674, -4.5672),
     (0.5, 2.0, 12.5, 0.4647, 4.0624), (0.5, 2.0, 12.5, 3.0816, -2.8033),
 ]
-#: (alpha, sigma) at the quartiles of the study's cost (cumulative share of the cost-weighted pairs
-#: of ``sweep.study_cost``: 0.25, 0.51, 0.76).
-SCALE_SAMPLE = [(1.0, 0.25), (0.125, 0.5), (0.125, 0.25)]
 
 
 def header(title, part):
@@ -341,88 +331,10 @@ def part_cost(points, quick):
     write("cost", lines, quick)
 
 
-# --- scale -----------------------------------------------------------------------------------------
-
-def todays_cost_factor(coarse, sample):
-    """Today's cost / the stored cost, on the median-cost level of each pair of ``sample``, recomputed in
-    a temporary store with the stored sweep's settings (same seeds, so the same points) on a local Dask
-    cluster of one worker per core, as the stored sweeps ran; and their points against the stored."""
-    settings = sweep.SweepSettings(**json.loads((Path(coarse) / "manifest.json").read_text())["settings"])
-    stored_levels, stored_points = sweep.read_levels(coarse), sweep.read_points(coarse)
-    levels = []
-    for alpha, sigma in sample:
-        lv = stored_levels[(stored_levels.alpha == alpha) & (stored_levels.sigma == sigma)].sort_values("seconds")
-        levels.append(sweep.Level(alpha, sigma, float(lv.iloc[len(lv) // 2].energy)))
-    L.chaos_indicators(L.DoublePendulum(1.0, 1.0), 20.0, [0.12], [0.55], mode=settings.mode)  # compile/load first
-    with tempfile.TemporaryDirectory() as tmp:
-        sweep.run_sweep(Path(tmp) / "s", levels, settings, progress=False, log=lambda m: None)
-        now, points = sweep.read_levels(Path(tmp) / "s"), sweep.read_points(Path(tmp) / "s")
-    rows = []
-    for level in levels:
-        def pick(df):
-            return df[(df.alpha == level.alpha) & (df.sigma == level.sigma) & (df.energy == level.energy)]
-
-        a = pick(points).sort_values(["chunk", "index"]).reset_index(drop=True)
-        b = pick(stored_points).sort_values(["chunk", "index"]).reset_index(drop=True)
-        same_points = len(a) == len(b) and all(np.array_equal(a[c], b[c]) for c in ("theta1", "p1"))
-        bitwise = same_points and all(np.array_equal(a[c], b[c], equal_nan=True) for c in ("LD", *INDICATORS))
-        stored_s, today_s = float(pick(stored_levels).seconds.iloc[0]), float(pick(now).seconds.iloc[0])
-        row = {"alpha": level.alpha, "sigma": level.sigma, "energy": level.energy, "points": len(a),
-               "stored_s": stored_s, "today_s": today_s, "today/stored": today_s / stored_s, "bitwise": bitwise}
-        if same_points:
-            for c in ("LD", "D", "S"):
-                row[f"max_rel_{c}"] = float(np.nanmax(np.abs(a[c].to_numpy() / b[c].to_numpy() - 1.0)))
-            sl, nl = pick(stored_levels).iloc[0], pick(now).iloc[0]
-            for k in INDICATORS:
-                row[f"fraction_{k}"] = f"{sl[f'fraction_{k}']:.2f}->{nl[f'fraction_{k}']:.2f}"
-        rows.append(row)
-    df = pd.DataFrame(rows)
-    return df.today_s.sum() / df.stored_s.sum(), df, settings
-
-
-def part_scale(quick):
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
-    lines = [header("Scale: core-hours from the stored sweeps' task timings (one core each); the today/stored "
-                    "column measured on the machine above", "scale")]
-    hours, pairs = sweep.study_cost(DATA / "alpha1_fast_n100", DATA / "fig5_slice_n100")
-    lines.append(f"fast mode: {len(pairs)} pairs of the Figure 5 slice (16 energies each), scaled to the full "
-                 f"energy range by the alpha = 1 sweep's ratio at the same sigma: {pairs.full_range_ms.min():.0f} to "
-                 f"{pairs.full_range_ms.max():.0f} ms per point, mean {pairs.full_range_ms.mean():.0f}\n")
-    paper, fastlv = sweep.read_levels(DATA / "alpha1_sigma8_n200"), sweep.read_levels(DATA / "alpha1_fast_n100")
-    fastlv = fastlv[(fastlv.alpha == 1.0) & (fastlv.sigma == 8.0)]
-    paper_ms, fast_ms = (1e3 * lv.seconds.sum() / lv.n_points.sum() for lv in (paper, fastlv))
-    lines.append(f"paper/fast at alpha = 1, sigma = 8 over its {len(paper)} levels (stored timings): {paper_ms:.0f} / "
-                 f"{fast_ms:.0f} ms per point = {paper_ms / fast_ms:.2f}x (timings of runs that shared the cores are "
-                 "upper bounds)\n")
-    lines.append(f"paper's full study (81 pairs x 170 levels x 1e4 points): fast mode {hours:,.0f}, paper mode about "
-                 f"{hours * paper_ms / fast_ms:,.0f} core-hours\n")
-    coarse = DATA / "fig5_slice_n100"
-    factor_, sample, settings = todays_cost_factor(coarse, SCALE_SAMPLE[:1] if quick else SCALE_SAMPLE)
-    commit = json.loads((coarse / "manifest.json").read_text()).get("provenance", {}).get("git_commit", "?")
-    lines.append(f"\nthe stored timings against this checkout's code: the median-cost level of {len(sample)} pair(s) of the "
-                 f"Figure 5 slice (mode={settings.mode!r}), at the quartiles of the study's cost, recomputed now with "
-                 "the store's settings (ldpend.sweep.run_sweep, a local cluster of one worker per core; timings are "
-                 "the tasks' own, one core each):\n")
-    lines.append(sample.to_string(index=False, float_format=lambda x: f"{x:.4g}") + "\n")
-    lines.append("max_rel_*: the largest relative difference from the stored values; fraction_*: the level's chaotic "
-                 "fraction by each indicator, stored -> today\n")
-    lines.append(f"today / stored: {factor_:.2f}, so the fast-mode study is about {hours * factor_:,.0f} core-hours "
-                 "with this checkout's code\n")
-    lines.append("the recomputed points are bitwise the stored ones\n" if sample.bitwise.all() else
-                 f"the recomputed points are NOT bitwise the stored ones, as expected: the store was computed by the "
-                 f"fast mode of commit {commit[:12]} (its manifest), whose integration and quadrature differ from this "
-                 "checkout's; the stored timings, LDs and indicators are that implementation's\n")
-    for name in ("alpha1_fast_n100", "alpha1_sigma8_n200", "fig5_slice_n100"):
-        st = sweep.sweep_status(DATA / name)
-        lines.append(f"book sweep data/{name}: {st.core_hours.sum():.2f} core-hours "
-                     f"({int(st.levels_done.sum())} of {int(st.levels.sum())} levels)\n")
-    write("scale", lines, quick)
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--part", choices=["accuracy", "holdout", "cost", "scale", "all"], default="all")
-    ap.add_argument("--quick", action="store_true", help="two points per set, one level; print only, no file")
+    ap.add_argument("--part", choices=["accuracy", "holdout", "cost", "all"], default="all")
+    ap.add_argument("--quick", action="store_true", help="two points per set; print only, no file")
     args = ap.parse_args()
     points = POINTS[4:6] if args.quick else POINTS  # quick: a regular and a chaotic point of one group
     if args.part in ("accuracy", "all"):
@@ -431,8 +343,6 @@ def main():
         part_accuracy("holdout", HOLDOUT[:2] if args.quick else HOLDOUT, args.quick)
     if args.part in ("cost", "all"):
         part_cost(points, args.quick)
-    if args.part in ("scale", "all"):
-        part_scale(args.quick)
 
 
 if __name__ == "__main__":

@@ -216,8 +216,8 @@ def _parser():
                     "histogram of the indicator has two peaks: a single-peaked level is decided whole by the "
                     "single-peak rule). 'curves': the chaotic fraction against energy for one α and every "
                     "stored σ (energy axis split at H4). The figure's table is printed, and written with --table.",
-        epilog="Examples:\n  ldpend plot map --store data/fig5_slice_n100 --out fig5.png --table fig5.csv\n"
-               "  ldpend plot map --store data/fig5_slice_n100 --indicator D S --out fig5_DS.png\n"
+        epilog="Examples:\n  ldpend plot map --store data/fig5_n100 --out fig5.png --table fig5.csv\n"
+               "  ldpend plot map --store data/fig5_n100 --indicator D S --out fig5_DS.png\n"
                "  ldpend plot curves --store data/alpha1_n100 --alpha 1 --out curves.png",
     )
     pl.add_argument("figure", choices=["map", "curves"], help="which figure")

@@ -127,7 +127,7 @@ def test_the_paper_claims_on_the_stored_sweeps():
 
     root = Path(__file__).resolve().parent.parent
     data = root / "data"
-    table = paper_claims(data / "alpha1_sigma8_n1000", data / "fig5_slice_n100", data / "alpha1_n100",
+    table = paper_claims(data / "alpha1_sigma8_n1000", data / "fig5_n100", data / "alpha1_n100",
                          data / "fig7a_n10000", root / "benchmarks" / "results" / "cost_claim.json")
     assert table.verdict.isin(VERDICTS).all() and table.value.notna().all()
     assert table.claim.is_unique and len(table) == 12
