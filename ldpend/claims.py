@@ -27,7 +27,7 @@ import pandas as pd
 
 from . import _validate
 
-__all__ = ["fig5_claims", "fig5_shape", "chaos_maxima", "peak_claim", "paper_claims", "VERDICTS"]
+__all__ = ["fig5_claims", "fig5_shape", "chaos_maxima", "difference_se", "peak_claim", "paper_claims", "VERDICTS"]
 
 VERDICTS = ("holds", "fails", "not testable at this size")
 
@@ -165,10 +165,20 @@ def chaos_maxima(levels: pd.DataFrame, indicator: str = "S", two_peaked_only: bo
     return pd.DataFrame(rows, columns=["alpha", "sigma", "max_fraction", "energy", "levels"])
 
 
+def difference_se(f1, f2, n1, n2=None):
+    r"""Standard error of the difference of two independent binomial fractions.
+
+    :math:`\sqrt{f_1(1-f_1)/n_1 + f_2(1-f_2)/n_2}`: ``f1``, ``f2`` the fractions (scalars or
+    arrays), ``n1``, ``n2`` the points behind each (``n2`` defaults to ``n1``).
+    """
+    n2 = n1 if n2 is None else n2
+    return np.sqrt(f1 * (1 - f1) / n1 + f2 * (1 - f2) / n2)
+
+
 def _difference_interval(f1, f2, n1, n2, z=1.96):
     """Wald interval of the difference of two independent binomial fractions."""
     d = f1 - f2
-    half = z * np.sqrt(f1 * (1 - f1) / n1 + f2 * (1 - f2) / n2)
+    half = z * difference_se(f1, f2, n1, n2)
     return d, d - half, d + half
 
 

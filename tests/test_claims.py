@@ -91,6 +91,18 @@ def test_the_peak_claim_and_its_intervals():
         peak_claim(levels[~levels.energy.between(16.5, 18.5)])
 
 
+def test_difference_se_is_the_binomial_error_of_a_difference():
+    import numpy as np
+
+    from ldpend.claims import difference_se
+
+    assert difference_se(0.5, 0.5, 100) == pytest.approx(np.sqrt(0.005))
+    assert difference_se(0.9, 0.2, 100, 400) == pytest.approx(np.sqrt(0.09 / 100 + 0.16 / 400))
+    assert difference_se(0.0, 1.0, 50) == 0.0  # no spread at the ends
+    f = np.array([0.1, 0.5, 0.7])
+    assert np.allclose(difference_se(f, f[::-1], 200), difference_se(f[::-1], f, 200))  # symmetric, elementwise
+
+
 def test_chaos_maxima_leaves_single_peaked_levels_out_on_request():
     from ldpend.claims import chaos_maxima
 
